@@ -35,49 +35,60 @@ def _chain(end: int) -> list[int]:
 CHAINS = [_chain(p) for p in DOG.paws]
 
 
-def _rotation_between(a: np.ndarray, b: np.ndarray, max_angle: float = 0.5) -> np.ndarray:
-    """Smallest rotation taking direction a to direction b (capped at max_angle radians)."""
-    na, nb = np.linalg.norm(a), np.linalg.norm(b)
-    if na < 1e-6 or nb < 1e-6:
-        return np.eye(3)
-    a, b = a / na, b / nb
+def _rotations_between(a: np.ndarray, b: np.ndarray, max_angle: float = 0.5) -> np.ndarray:
+    """(N, 3, 3) smallest rotations taking directions a (N, 3) to b (N, 3), each capped at
+    max_angle radians; identity where a direction is degenerate or already aligned."""
+    na, nb = np.linalg.norm(a, axis=-1), np.linalg.norm(b, axis=-1)
+    ok = (na >= 1e-6) & (nb >= 1e-6)
+    a = a / np.where(ok, na, 1.0)[:, None]
+    b = b / np.where(ok, nb, 1.0)[:, None]
     axis = np.cross(a, b)
-    s = np.linalg.norm(axis)
-    ang = np.arctan2(s, float(np.dot(a, b)))
-    if s < 1e-9 or ang < 1e-6:
-        return np.eye(3)
-    axis /= s
-    ang = min(ang, max_angle)
-    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    return np.eye(3) + np.sin(ang) * k + (1 - np.cos(ang)) * (k @ k)
+    s = np.linalg.norm(axis, axis=-1)
+    ang = np.arctan2(s, np.einsum("ni,ni->n", a, b))
+    ok &= (s >= 1e-9) & (ang >= 1e-6)
+    axis = axis / np.where(ok, s, 1.0)[:, None]
+    ang = np.where(ok, np.minimum(ang, max_angle), 0.0)
+    k = np.zeros((len(a), 3, 3))
+    k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -axis[:, 2], axis[:, 1], -axis[:, 0]
+    k[:, 1, 0], k[:, 2, 0], k[:, 2, 1] = axis[:, 2], -axis[:, 1], axis[:, 0]
+    return np.eye(3) + np.sin(ang)[:, None, None] * k + (1 - np.cos(ang))[:, None, None] * (k @ k)
 
 
 def reach(pos: np.ndarray, rot: np.ndarray, chain: list[int], end: int, target: np.ndarray) -> None:
-    """CCD IK in place on one frame: pos (J, 3), rot (J, 3, 3) global."""
+    """CCD IK in place on N frames at once: pos (N, J, 3), rot (N, J, 3, 3) global, target
+    (N, 3).  A frame stops once its paw is within 1 mm of the target."""
     below = {j: chain[i + 1:] + [end] for i, j in enumerate(chain)}
+    todo = np.ones(len(pos), dtype=bool)
     for _ in range(CCD_ITERS):
-        for j in reversed(chain):
-            r = _rotation_between(pos[end] - pos[j], target - pos[j])
-            for k in [j] + below[j]:
-                rot[k] = r @ rot[k]
-                if k != j:
-                    pos[k] = pos[j] + r @ (pos[k] - pos[j])
-        if np.linalg.norm(pos[end] - target) < 1e-3:
+        idx = np.flatnonzero(todo)
+        if not len(idx):
             break
+        p, r, tg = pos[idx], rot[idx], target[idx]
+        for j in reversed(chain):
+            q = _rotations_between(p[:, end] - p[:, j], tg - p[:, j])
+            for k in [j] + below[j]:
+                r[:, k] = q @ r[:, k]
+                if k != j:
+                    p[:, k] = p[:, j] + np.einsum("nij,nj->ni", q, p[:, k] - p[:, j])
+        pos[idx], rot[idx] = p, r
+        todo[idx] = np.linalg.norm(p[:, end] - tg, axis=-1) >= 1e-3
 
 
 class FootLocker:
-    """Stateful, frame by frame, so the live stream and offline clips share it."""
+    """Stateful, frame by frame, so the live stream and offline clips share it.  ``plan``
+    decides per frame where each paw must go (cheap, sequential); the IK runs batched."""
 
     def __init__(self):
         self.anchor: list[np.ndarray | None] = [None] * 4
         self.fade = [0] * 4
         self.last_offset = [np.zeros(3) for _ in range(4)]
 
-    def frame(self, pos: np.ndarray, rot: np.ndarray, contact: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        pos, rot = pos.copy(), rot.copy()
-        for k, (end, chain) in enumerate(zip(DOG.paws, CHAINS)):
-            p = pos[end]
+    def plan(self, paws: np.ndarray, contact: np.ndarray) -> list[np.ndarray | None]:
+        """Paw End Site positions (4, 3) and predicted contacts (4,) of one frame -> per paw
+        the position to pull it to, or None to leave it."""
+        out: list[np.ndarray | None] = [None] * 4
+        for k in range(4):
+            p = paws[k]
             held = self.anchor[k] is not None
             planted = contact[k] > (RELEASE_P if held else CONTACT_P) and p[2] < MAX_HEIGHT_M
             if planted and self.anchor[k] is None:
@@ -91,20 +102,34 @@ class FootLocker:
                     self.anchor[k], self.fade[k] = None, RELEASE_FRAMES
                     continue
                 self.last_offset[k] = target - p
-                reach(pos, rot, chain, end, target)
+                out[k] = target
             elif self.fade[k] > 0:
                 w = self.fade[k] / (RELEASE_FRAMES + 1)
                 self.fade[k] -= 1
-                reach(pos, rot, chain, end, p + w * self.last_offset[k])
-        return pos, rot
+                out[k] = p + w * self.last_offset[k]
+        return out
+
+    def frame(self, pos: np.ndarray, rot: np.ndarray, contact: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        pos, rot = pos[None].copy(), rot[None].copy()
+        for k, tgt in enumerate(self.plan(pos[0, DOG.paws], contact)):
+            if tgt is not None:
+                reach(pos, rot, CHAINS[k], DOG.paws[k], tgt[None])
+        return pos[0], rot[0]
 
 
 def lock_feet(motion: DogMotion) -> DogMotion:
-    """The whole motion with planted paws pinned (needs predicted contacts)."""
+    """The whole motion with planted paws pinned (needs predicted contacts).  Each leg is
+    solved for all its pinned frames at once (the legs do not share joints)."""
     if motion.contacts is None:
         return motion
     fl = FootLocker()
-    pos, rot = np.empty_like(motion.positions), np.empty_like(motion.rotations)
-    for i in range(motion.n_frames):
-        pos[i], rot[i] = fl.frame(motion.positions[i], motion.rotations[i], motion.contacts[i])
+    pos, rot = motion.positions.copy(), motion.rotations.copy()
+    plans = [fl.plan(motion.positions[i, DOG.paws], motion.contacts[i]) for i in range(motion.n_frames)]
+    for k, (end, chain) in enumerate(zip(DOG.paws, CHAINS)):
+        idx = np.array([i for i, pl in enumerate(plans) if pl[k] is not None], dtype=int)
+        if not len(idx):
+            continue
+        p, r = pos[idx], rot[idx]
+        reach(p, r, chain, end, np.stack([plans[i][k] for i in idx]))
+        pos[idx], rot[idx] = p, r
     return DogMotion(pos, rot, motion.fps, motion.contacts.copy())

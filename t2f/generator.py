@@ -42,6 +42,13 @@ class WindowRequest:
     target_heading: float | None = None
     head_rot: np.ndarray | None = None
     inpaint: list = field(default_factory=list)   # targets: .stage, optional .tau, __call__
+    #: stage 1 is sampled again (fresh noise, at most RETRIES times) while its root height
+    #: falls below this on a generated frame; the highest of the tries is kept
+    min_root_z: float | None = None
+
+
+#: extra stage-1 samples a window may take to satisfy ``WindowRequest.min_root_z``
+RETRIES = 3
 
 
 def _load_model(path: Path) -> tuple[TemporalUNet, Normalizer, dict]:
@@ -67,6 +74,7 @@ class Generator:
         self.sched = DiffusionSchedule(1000)
         self.steps, self.tau = steps, tau
         self.offsets = torch.tensor(DOG.offsets, dtype=torch.float32)
+        self.retries = 0        # stage-1 resamples taken for WindowRequest.min_root_z so far
 
     @classmethod
     def from_dir(cls, folder: str | Path | None = None, steps: int = 25, tau: float = 0.8) -> "Generator":
@@ -105,8 +113,17 @@ class Generator:
             m1[:, -1, g1["target_heading"]] = 1
         inp1 = self._inpainter("trajectory", req.inpaint, self.s1.norm, STAGE1_CH)
         p1 = self.m1.prepare(c1, m1)
-        y = self.sched.sample(lambda x, t: self.m1(x, t, prepared=p1), (1, WINDOW, STAGE1_CH), self.steps,
-                              gen, inp1, 1.0)
+        best, best_z = None, -np.inf
+        for _ in range(1 + (RETRIES if req.min_root_z is not None else 0)):
+            y = self.sched.sample(lambda x, t: self.m1(x, t, prepared=p1), (1, WINDOW, STAGE1_CH), self.steps,
+                                  gen, inp1, 1.0)
+            z = float(self.s1.norm.denorm(y)[0, CONTEXT:, 2].min())
+            if z > best_z:
+                best, best_z = y, z
+            if req.min_root_z is None or z >= req.min_root_z:
+                break
+            self.retries += 1
+        y = best
 
         # ---- stage 2 conditions
         g2 = self.s2.groups.slices

@@ -88,3 +88,20 @@ def test_full_dataset_statistics():
     val = ds.clip_indices("val")
     frac = ds.clip_len[val].sum() / ds.n_frames
     assert 0.08 < frac < 0.12 and len(val) == len(validation_clips())
+
+
+def test_excluded_stretches_are_never_sampled(fixture_cache):
+    ds = load_dataset(FIXTURES / "dog", progress=False)
+    name = next(n for i, n in enumerate(ds.clip_names) if i in ds.clip_indices("train"))
+    c = ds.clip_names.index(name)
+    s0, n = int(ds.clip_start[c]), int(ds.clip_len[c])
+    full = WindowSampler(ds, "train", exclude=[])
+    cut = WindowSampler(ds, "train", exclude=[(name.removesuffix("_excerpt"), 1.0, 2.0)])
+    # windows of that clip overlapping 1-2 s (frames 60-119) are gone, nothing else
+    bad = (cut.starts >= s0) & (cut.starts < s0 + n) & (cut.starts - s0 + WINDOW > 60) & (cut.starts - s0 < 120)
+    assert not bad.any()
+    assert len(full) - len(cut) == cut.excluded_windows == 60 + WINDOW - 1
+    # the shipped list: only the raised-platform stretches of one clip
+    from t2f.data.mann import excluded_ranges
+    rng = excluded_ranges()
+    assert {r[0] for r in rng} == {"D1_ex03_KAN02_006"} and all(a < b for _, a, b in rng)

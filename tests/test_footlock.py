@@ -26,3 +26,20 @@ def test_skating_paws_are_pinned(fixture_cache):
     # no contacts -> unchanged
     free = DogMotion(pos, m.rotations, 60.0, np.zeros_like(m.contacts))
     assert np.array_equal(lock_feet(free).positions, pos)
+
+
+def test_batched_legs_equal_frame_by_frame(fixture_cache):
+    """lock_feet solves each leg over all pinned frames at once; the live path goes frame by
+    frame through FootLocker.frame.  Both must give the same motion."""
+    from t2f.footlock import FootLocker
+    ds = load_dataset(FIXTURES / "dog", progress=False)
+    m = ds.motion("D1_009_KAN01_001_excerpt").slice(0, 300)
+    pos = m.positions.copy()
+    pos[..., 0] += 0.003 * np.arange(m.n_frames)[:, None]
+    skating = DogMotion(pos, m.rotations.copy(), 60.0, m.contacts.copy())
+    batched = lock_feet(skating)
+    fl = FootLocker()
+    one = [fl.frame(pos[i], skating.rotations[i], skating.contacts[i]) for i in range(m.n_frames)]
+    assert not np.allclose(batched.positions, pos)                     # something was pinned
+    assert np.allclose(batched.positions, np.stack([p for p, _ in one]), atol=1e-12)
+    assert np.allclose(batched.rotations, np.stack([r for _, r in one]), atol=1e-12)

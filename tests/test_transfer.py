@@ -113,3 +113,23 @@ def test_stream_with_nobody_in_view_stays_put(tiny_ckpts):
         st.push(h.positions[i], 70 / 30.0 + i / 60.0)
     st.flush()
     assert "walk" in st.modes and np.isfinite(st.motion().positions).all()
+
+
+def test_shipped_model_turns_a_short_hop_into_a_dog_jump():
+    """CMU 131_03 (committed excerpt, 5.0-8.5 s): the performer turns on the spot, then hops
+    0.14 m for about 0.3 s.  With the shipped checkpoints the dog stays on its feet through the
+    turn and then jumps >= 0.3 m above walking height (the issue's jump check), starting no
+    later than the human's take-off."""
+    from t2f.generator import Generator
+    from t2f.skeleton import DOG
+    from t2f.transfer.retarget import retarget
+    h = load_human(FIXTURES / "human" / "cmu_131_03_hop_excerpt.bvh")
+    res = retarget(Generator.from_dir(), h, seed=0)
+    m, modes = res.metrics, res.stream.modes
+    assert m["root_height_max_m"] - m["root_height_walk_m"] >= 0.3
+    z = res.dog.positions[:, DOG.root, 2]
+    first_jump = next(i for i, md in enumerate(modes) if md.startswith("jump"))
+    assert z[:first_jump].min() > 0.3                  # no lying down during the turn
+    f = human_features(h.positions)
+    rises = np.flatnonzero(f.pelvis_z > 1.05 * f.standing_pelvis_z)
+    assert first_jump <= rises[0]                      # back-dated to the take-off

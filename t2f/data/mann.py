@@ -25,6 +25,7 @@ from t2f.skeleton import DOG
 
 CODE_VERSION = "mann-v1"
 SPLIT_FILE = Path(__file__).resolve().parents[1] / "splits" / "mann_validation.txt"
+EXCLUDE_FILE = SPLIT_FILE.with_name("mann_exclude.txt")
 
 
 def default_data_dir() -> Path:
@@ -48,6 +49,17 @@ def validation_clips() -> list[str]:
         if line:
             names.append(line)
     return names
+
+
+def excluded_ranges() -> list[tuple[str, float, float]]:
+    """(clip, start_s, end_s) stretches never used as training windows (EXCLUDE_FILE)."""
+    out = []
+    for line in EXCLUDE_FILE.read_text().splitlines():
+        line = line.split("#", 1)[0].strip()
+        if line:
+            name, a, b = line.split()
+            out.append((name, float(a), float(b)))
+    return out
 
 
 @dataclass

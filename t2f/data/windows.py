@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from t2f.data.mann import DogDataset
+from t2f.data.mann import FPS, DogDataset, excluded_ranges
 from t2f.features import WINDOW, mirror, pack, to_window, window_frame
 from t2f.rotations import sixd_to_matrix
 
@@ -13,13 +13,27 @@ class WindowSampler:
     """Samples windows of one split.  ``batch(n)`` returns full features (n, 32, 247) in the
     window frame of each window's first context frame, mirrored at random when ``augment``."""
 
-    def __init__(self, ds: DogDataset, split: str, seed: int = 0, augment: bool = True):
+    def __init__(self, ds: DogDataset, split: str, seed: int = 0, augment: bool = True,
+                 exclude: list[tuple[str, float, float]] | None = None):
+        """``exclude``: (clip, start_s, end_s) stretches no window may overlap (default for the
+        train split: t2f/splits/mann_exclude.txt; none for validation)."""
         self.ds, self.augment = ds, augment
+        if exclude is None:
+            exclude = excluded_ranges() if split == "train" else []
         starts = []
+        self.excluded_windows = 0
         for c in ds.clip_indices(split):
             s0, n = int(ds.clip_start[c]), int(ds.clip_len[c])
-            if n >= WINDOW:
-                starts.append(np.arange(s0, s0 + n - WINDOW + 1))
+            if n < WINDOW:
+                continue
+            st = np.arange(n - WINDOW + 1)
+            keep = np.ones(len(st), dtype=bool)
+            for name, a, b in exclude:
+                if name == ds.clip_names[c] or ds.clip_names[c].startswith(name + "_"):
+                    fa, fb = int(round(a * FPS)), int(round(b * FPS))
+                    keep &= (st + WINDOW <= fa) | (st >= fb)
+            self.excluded_windows += int((~keep).sum())
+            starts.append(s0 + st[keep])
         if not starts:
             raise ValueError(f"split {split!r} has no clip of {WINDOW}+ frames")
         self.starts = np.concatenate(starts)

@@ -6,7 +6,7 @@ head yaw/pitch (from head and nose), pelvis height, hand heights, foot heights.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -26,6 +26,7 @@ class HumanFeatures:
     shoulder_z: np.ndarray     # (T,) mean shoulder height
     foot_z: np.ndarray         # (T, 2) lower of ankle/toe per foot, metres
     standing_pelvis_z: float   # calibrated standing pelvis height m_h (metres)
+    _foot_lift: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     @property
     def n_frames(self) -> int:
@@ -33,9 +34,11 @@ class HumanFeatures:
 
     def foot_lift(self) -> np.ndarray:
         """(T,) height of the lower foot above the clip's floor level (its 5th percentile), m:
-        both feet off the floor by this much."""
-        low = self.foot_z.min(axis=1)
-        return low - np.percentile(low, 5)
+        both feet off the floor by this much.  Computed once (treat the result as read-only)."""
+        if self._foot_lift is None:
+            low = self.foot_z.min(axis=1)
+            self._foot_lift = low - np.percentile(low, 5)
+        return self._foot_lift
 
 
 def facing_yaw(pos: np.ndarray) -> np.ndarray:

@@ -24,6 +24,8 @@ class AutoThresholds:
     jump_feet_enter_m: float = 0.10  # both feet this far above the floor
     jump_rise_enter: float = 1.08    # or pelvis this far above standing (ratio)
     jump_feet_exit_m: float = 0.05
+    takeoff_rise: float = 1.02       # a jump took off after the last frame below this (and
+                                     # feet below jump_feet_exit_m)
     jump_min_air_s: float = 0.2      # feet up this long (a running stride's flight is shorter)
     jump_hold_s: float = 1.0         # stay in jump this long after landing: the root-height map
                                      # brings the dog back down to walking height
@@ -58,6 +60,10 @@ class AutoMode:
         self.low_since: int | None = None
         self.last_seated = -10 ** 9
         self.elevated = False
+        self.grounded = -1          # last frame on the floor at standing height
+        #: set by update() on the frame a jump is recognised: the take-off frame (read and
+        #: cleared by the caller, which may relabel the frames in between)
+        self.took_off: int | None = None
 
     def update(self, i: int, rel_z: float, feet_up: float, hand_over: float, speed: float) -> str:
         th, t = self.th, i / self.fps
@@ -70,6 +76,8 @@ class AutoMode:
             self.air_since = i if self.air_since is None else self.air_since
         elif down:
             self.air_since, self.elevated = None, False
+        if feet_up < th.jump_feet_exit_m and rel_z < th.takeoff_rise:
+            self.grounded = i
         air_s = 0.0 if self.air_since is None else (i - self.air_since + 1) / self.fps
         if rel_z < th.sit_enter:
             self.low_since = i if self.low_since is None else self.low_since
@@ -86,6 +94,7 @@ class AutoMode:
                 rel_z > th.jump_rise_enter or air_s >= th.jump_min_air_s) and (
                 (i - self.last_seated) / self.fps > th.seated_block_s):
             new = "jump"
+            self.took_off = self.grounded + 1
         elif m == "lie":
             if rel_z > th.lie_exit and dwell:
                 new = "sit" if rel_z < th.sit_exit else "walk"

@@ -28,6 +28,14 @@ JUMP_EPS_M = 0.05
 #: (Bandai, CMU) run at a median 3.02-3.72 m/s (3.37 m/s together): 2.96 / 3.37 = 0.88, so the
 #: dog canters where the human runs (with walk's 0.8 a 3.4 m/s run would ask for 2.7 m/s)
 RUN_GAMMA = 0.9
+#: a detected jump asks for a root rise of at least this above walking height.  Table 1's map
+#: gives a 0.14 m hop (CMU 131_03) 0.27 m; MANN's seven jumps rise 0.12-0.48 m.  The model
+#: reaches ~70 % of a short arc (measured on 131_03, seeds 0-2: 0.4 -> 0.30-0.32 m,
+#: 0.5 -> 0.35-0.37 m)
+JUMP_MIN_RISE_M = 0.5
+#: the dog's jump arc, rise(t) = H - g/2 (t - t_peak)^2 (m/s^2): MANN's jumps climb 0.40-0.48 m
+#: in 0.33-0.37 s (D1_057_KAN01_001, D1_ex04_KAN02_003), i.e. g ~ 7
+JUMP_ARC_G = 7.0
 
 
 @dataclass(frozen=True)
@@ -37,8 +45,17 @@ class HeightMap:
     big_m_q: float
     d_big_m_h: float         # M_h - m_h (Table 1: M_h - 0.92)
 
+    @property
+    def upright(self) -> bool:
+        """A map that never asks for a root below walking height (walk, run, jump)."""
+        return self.big_m_q >= self.m_q
+
+    @property
+    def slope(self) -> float:
+        return (self.big_m_q - self.m_q) / self.d_big_m_h
+
     def dog_height(self, z_h, m_h: float):
-        return (self.big_m_q - self.m_q) / self.d_big_m_h * (z_h - m_h) + self.m_q
+        return self.slope * (z_h - m_h) + self.m_q
 
 
 @dataclass(frozen=True)

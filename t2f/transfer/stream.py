@@ -30,7 +30,7 @@ from t2f.skeleton import DOG
 from t2f.transfer import targets
 from t2f.transfer.features import human_features
 from t2f.transfer.modes import AutoMode, parse_mode_spec, signals
-from t2f.transfer.presets import JUMP_EPS_M, M_Q_WALK, STAND, Preset, parse_preset
+from t2f.transfer.presets import JUMP_ARC_G, JUMP_EPS_M, JUMP_MIN_RISE_M, M_Q_WALK, STAND, Preset, parse_preset
 
 FPS = 60.0
 #: the dog is never asked to cover more than this per window (m/s): a target beyond it (a
@@ -38,6 +38,18 @@ FPS = 60.0
 MAX_TARGET_SPEED_M_S = 4.5
 ROOT_Z_RANGE_M = (0.04, 1.3)
 GROUND_RETURN_ABOVE_M = 0.6
+#: nor to turn more than this per window (31 frames): in MANN, an upright dog turns at most
+#: 53 / 91 deg per window (95th / 99th percentile) while a standing dog that lies down turns
+#: its hips by 100-186 deg (90th-99th), so stage 1 reads a larger turn as "lie down" (CMU
+#: 131_03: a -93 deg hop turn on the spot took the walking dog's root from 0.46 to 0.12 m)
+MAX_TURN_PER_WINDOW_DEG = 60.0
+#: while every preset of a window is upright (walk, run, jump) and the dog stands, stage 1 is
+#: resampled when its root falls below this (t2f.generator.WindowRequest.min_root_z): the 5th
+#: percentile of MANN's root height while moving at 0.3-9 m/s is 0.39-0.41 m
+STANDING_FLOOR_M = 0.36
+#: a jump arc needs the human to have risen this much (pelvis or both feet; the automatic
+#: mode enters a jump at 8 % pelvis rise or 0.10 m feet)
+JUMP_ARC_HUMAN_RISE_M = 0.08
 
 
 def postprocess(m: DogMotion, smooth: bool, footlock: bool) -> DogMotion:
@@ -81,6 +93,8 @@ class TransferStream:
         self._first_t = 0.0
         self._last_pos: np.ndarray | None = None
         self.window_ms: list[float] = []
+        self._buf = np.empty((0, 19, 3))             # see _human_array
+        self._n_filled, self._first, self._scanned = 0, None, 0
         self.n_human_frames = 0
 
     # ---- input ----------------------------------------------------------------------------
@@ -115,6 +129,8 @@ class TransferStream:
             self.h.append(self.h[-1] if self.h else None)
             out += self._generate_ready()
         self.h = self.h[:n_real]
+        self._n_filled = min(self._n_filled, n_real)      # the held frames are gone again
+        self._scanned = min(self._scanned, n_real)
         return out
 
     def motion(self, post: bool = True) -> DogMotion:
@@ -136,17 +152,27 @@ class TransferStream:
         return out
 
     def _human_array(self, n: int) -> np.ndarray | None:
-        """First n human frames with gaps (no person) filled by the last seen pose."""
-        first = next((i for i, p in enumerate(self.h[:n]) if p is not None), None)
-        if first is None:
+        """First n human frames with gaps (no person) filled by the last seen pose (before the
+        first person: that person's first pose).  Kept in a growing buffer, filled once per
+        frame, so a long session does not cost more per window."""
+        while self._first is None and self._scanned < n:
+            if self.h[self._scanned] is not None:
+                self._first = self._scanned
+            self._scanned += 1
+        if self._first is None:
             return None
-        arr = np.empty((n, 19, 3))
-        last = self.h[first]
-        for i in range(n):
-            if self.h[i] is not None:
-                last = self.h[i]
-            arr[i] = last
-        return arr
+        if self._buf.shape[0] < n:
+            grown = np.empty((max(n, 2 * self._buf.shape[0], 1024), 19, 3))
+            grown[:self._n_filled] = self._buf[:self._n_filled]
+            self._buf = grown
+        for i in range(self._n_filled, n):
+            p = self.h[i]
+            if p is not None:
+                self._buf[i] = p
+            else:
+                self._buf[i] = self.h[self._first] if i <= self._first else self._buf[i - 1]
+        self._n_filled = max(self._n_filled, n)
+        return self._buf[:n]
 
     def _update_modes(self, feats, upto: int) -> None:
         sig = signals(feats, FPS)
@@ -160,6 +186,16 @@ class TransferStream:
             if self.h[i] is None:
                 m = self.modes[-1] if self.modes else "walk"
             self.modes.append(m)
+            if self.auto.took_off is not None and self.whole is None:
+                # a jump is recognised some frames after take-off: frames since then that are
+                # not generated yet jump too, so the dog leaves the floor with the human
+                for j in range(max(self.auto.took_off, self.ro.n_frames), i):
+                    if preset_for(self.modes[j]).gamma is not None and not self._in_range(j):
+                        self.modes[j] = "jump" + self.modes[j][len(self.modes[j].split("+")[0]):]
+                self.auto.took_off = None
+
+    def _in_range(self, i: int) -> bool:
+        return any(a * FPS <= i < b * FPS for a, b, _ in self.ranges)
 
     def _update_path(self, feats, upto: int) -> None:
         if self.dheading is None:
@@ -195,8 +231,17 @@ class TransferStream:
         if np.linalg.norm(d) > reach:
             tgt = cur + d * (reach / np.linalg.norm(d))
         presets = [preset_for(m) for m in self.modes[s:s + WINDOW]]
+        heading = float(feats.heading[last] + self.dheading)
+        cur_h = float(root_heading(ctx.rotations[-1, DOG.root]))
+        turn = (heading - cur_h + np.pi) % (2 * np.pi) - np.pi
+        cap = np.radians(MAX_TURN_PER_WINDOW_DEG)
+        if abs(turn) > cap:
+            heading = cur_h + float(np.clip(turn, -cap, cap))
         req = WindowRequest(ctx.positions, ctx.rotations, ctx.contacts, target_xy=tgt,
-                            target_heading=float(feats.heading[last] + self.dheading))
+                            target_heading=heading)
+        upright = all(p.root_height is not None and p.root_height.upright for p in presets[CONTEXT:])
+        if upright and ctx.positions[-1, DOG.root, 2] >= STANDING_FLOOR_M:
+            req.min_root_z = STANDING_FLOOR_M
         look = presets[-1].look if self.look_override is None else self.look_override
         if look:
             yaw = feats.head_yaw[s:s + WINDOW] + self.dheading
@@ -204,6 +249,39 @@ class TransferStream:
             req.head_rot = yaw_matrix(yaw) @ axis_angle_matrix("Y", -pitch) @ self.offset
         req.inpaint = self._inpaint(feats, presets, s, float(ctx.positions[-1, DOG.root, 2]))
         return req
+
+    def _jump_arc(self, feats, s: int, hm: list, jumping: np.ndarray) -> np.ndarray:
+        """(32,) the least root rise above walking height for the window's jump frames: a
+        dog-like arc (JUMP_ARC_G) whose peak is Table 1's map of the human's peak rise, at least
+        JUMP_MIN_RISE_M, at the human's peak but no sooner than half the arc after take-off.
+        A human hop is far shorter than a dog's jump (0.2 s vs ~0.7 s in MANN); asked to follow
+        the hop's own profile the model barely leaves the floor (CMU 131_03: 0.16 m).  One arc
+        per run of jump frames, at the highest rise seen; none unless the human rose at least
+        JUMP_ARC_HUMAN_RISE_M."""
+        arc = np.zeros(WINDOW)
+        rise = np.maximum(feats.pelvis_z - feats.standing_pelvis_z, feats.foot_lift())
+        k = 0
+        while k < WINDOW:
+            if not jumping[k]:
+                k += 1
+                continue
+            b = k
+            while b < WINDOW and jumping[b]:
+                b += 1
+            a = s + k          # take-off: the jump's first frame, generated or not
+            while a > 0 and preset_for(self.modes[a - 1]).propagate_jump:
+                a -= 1
+            seen = rise[a:s + b]          # what is known of this jump so far
+            if seen.max() < JUMP_ARC_HUMAN_RISE_M:    # e.g. --mode jump while the human walks
+                k = b
+                continue
+            height = max(hm[k].slope * float(seen.max()), JUMP_MIN_RISE_M)
+            half = np.sqrt(2 * height / JUMP_ARC_G) * FPS          # frames from take-off to peak
+            peak = max(a + int(np.argmax(seen)), a + half)
+            t = (np.arange(s + k, s + b) - peak) / FPS
+            arc[k:b] = np.maximum(height - 0.5 * JUMP_ARC_G * t ** 2, 0.0)
+            k = b
+        return arc
 
     def _inpaint(self, feats, presets: list[Preset], s: int, ctx_root_z: float = M_Q_WALK) -> list:
         sl = slice(s, s + WINDOW)
@@ -221,6 +299,8 @@ class TransferStream:
             jumping = np.array([p.propagate_jump for p in presets])
             zh[jumping] = m_h + np.maximum(zh[jumping] - m_h, lift[jumping])
             z = np.array([h.dog_height(v, m_h) if h is not None else 0.0 for h, v in zip(hm, zh)])
+            if jumping.any():
+                z[jumping] = np.maximum(z[jumping], M_Q_WALK + self._jump_arc(feats, s, hm, jumping)[jumping])
             z = np.clip(z, *ROOT_Z_RANGE_M)
             # ground return: MANN holds a minute of a dog standing on a raised platform (clip
             # D1_ex03_KAN02_006, root at 1.0-1.2 m), so after a jump the model likes to stay
