@@ -133,3 +133,25 @@ def test_shipped_model_turns_a_short_hop_into_a_dog_jump():
     f = human_features(h.positions)
     rises = np.flatnonzero(f.pelvis_z > 1.05 * f.standing_pelvis_z)
     assert first_jump <= rises[0]                      # back-dated to the take-off
+
+
+def test_stream_features_over_a_bounded_history(tiny_ckpts, monkeypatch):
+    """A long live session computes each window's features over the last HISTORY_S only; the
+    path (pelvis displacements) does not depend on it, the calibration may."""
+    from t2f.generator import Generator
+    from t2f.transfer import stream
+    gen = Generator(tiny_ckpts / "trajectory.pt", tiny_ckpts / "fullbody.pt", steps=2)
+    h = load_human(FIXTURES / "human" / "bandai_walk_excerpt.bvh")
+    runs = {}
+    for hist in (120.0, 1.0):
+        monkeypatch.setattr(stream, "HISTORY_S", hist)
+        st = stream.TransferStream(gen, seed=0)
+        for i in range(h.n_frames):
+            st.push(h.positions[i], i / 60.0)
+        st.flush()
+        runs[hist] = st
+    long, short = runs[120.0], runs[1.0]
+    assert short._o > 0 and long._o == 0                 # the short history did slide
+    assert np.allclose(np.array(short.path), np.array(long.path))
+    assert short.modes == long.modes == ["walk"] * len(long.modes)
+    assert np.isfinite(short.motion().positions).all()

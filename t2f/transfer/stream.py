@@ -38,6 +38,8 @@ FPS = 60.0
 MAX_TARGET_SPEED_M_S = 4.5
 ROOT_Z_RANGE_M = (0.04, 1.3)
 GROUND_RETURN_ABOVE_M = 0.6
+#: the human features of a window are computed over this much of the latest input (s)
+HISTORY_S = 120.0
 #: nor to turn more than this per window (31 frames): in MANN, an upright dog turns at most
 #: 53 / 91 deg per window (95th / 99th percentile) while a standing dog that lies down turns
 #: its hips by 100-186 deg (90th-99th), so stage 1 reads a larger turn as "lie down" (CMU
@@ -95,6 +97,7 @@ class TransferStream:
         self.window_ms: list[float] = []
         self._buf = np.empty((0, 19, 3))             # see _human_array
         self._n_filled, self._first, self._scanned = 0, None, 0
+        self._o = 0                                  # first human frame of the current features
         self.n_human_frames = 0
 
     # ---- input ----------------------------------------------------------------------------
@@ -176,8 +179,10 @@ class TransferStream:
 
     def _update_modes(self, feats, upto: int) -> None:
         sig = signals(feats, FPS)
+        o = self._o
         for i in range(len(self.modes), upto):
-            m = self.auto.update(i, sig["rel_z"][i], sig["feet_up"][i], sig["hand_over"][i], sig["speed"][i])
+            m = self.auto.update(i, sig["rel_z"][i - o], sig["feet_up"][i - o], sig["hand_over"][i - o],
+                                 sig["speed"][i - o])
             if self.whole is not None:
                 m = self.whole
             for a, b, rm in self.ranges:
@@ -198,17 +203,17 @@ class TransferStream:
         return any(a * FPS <= i < b * FPS for a, b, _ in self.ranges)
 
     def _update_path(self, feats, upto: int) -> None:
+        o = self._o
         if self.dheading is None:
-            first = next(i for i, p in enumerate(self.h) if p is not None)
-            self.dheading = self.dog0_heading - float(feats.heading[first])
-            self.h0 = feats.root_xy[first]
+            self.dheading = self.dog0_heading - float(feats.heading[self._first - o])
+            self.h0 = feats.root_xy[self._first - o]
         r = yaw_matrix(self.dheading)[:2, :2]
         for i in range(len(self.path), upto):
             if not self.path:
                 self.path.append(self.dog0_xy.copy())
                 continue
             g = self.gamma_override or preset_for(self.modes[i]).gamma
-            d = feats.root_xy[i] - feats.root_xy[i - 1]
+            d = feats.root_xy[i - o] - feats.root_xy[i - 1 - o]
             self.path.append(self.path[-1] + g * (r @ d))
 
     def _request(self, s: int) -> WindowRequest:
@@ -221,7 +226,11 @@ class TransferStream:
             return WindowRequest(ctx.positions, ctx.rotations, ctx.contacts,
                                  target_xy=ctx.positions[-1, DOG.root, :2],
                                  target_heading=float(root_heading(ctx.rotations[-1, DOG.root])))
-        feats = human_features(human)
+        # features (and their calibration: standing height, neutral head pitch, floor level)
+        # over the last HISTORY_S only, so a long live session costs the same per window
+        self._o = max(0, s + WINDOW - int(HISTORY_S * FPS))
+        feats = human_features(human[self._o:])
+        s_o, last_o = s - self._o, last - self._o       # the window in feats' frames
         self._update_modes(feats, s + WINDOW)
         self._update_path(feats, s + WINDOW)
         cur = ctx.positions[-1, DOG.root, :2]
@@ -231,7 +240,7 @@ class TransferStream:
         if np.linalg.norm(d) > reach:
             tgt = cur + d * (reach / np.linalg.norm(d))
         presets = [preset_for(m) for m in self.modes[s:s + WINDOW]]
-        heading = float(feats.heading[last] + self.dheading)
+        heading = float(feats.heading[last_o] + self.dheading)
         cur_h = float(root_heading(ctx.rotations[-1, DOG.root]))
         turn = (heading - cur_h + np.pi) % (2 * np.pi) - np.pi
         cap = np.radians(MAX_TURN_PER_WINDOW_DEG)
@@ -244,8 +253,8 @@ class TransferStream:
             req.min_root_z = STANDING_FLOOR_M
         look = presets[-1].look if self.look_override is None else self.look_override
         if look:
-            yaw = feats.head_yaw[s:s + WINDOW] + self.dheading
-            pitch = feats.head_pitch[s:s + WINDOW]
+            yaw = feats.head_yaw[s_o:s_o + WINDOW] + self.dheading
+            pitch = feats.head_pitch[s_o:s_o + WINDOW]
             req.head_rot = yaw_matrix(yaw) @ axis_angle_matrix("Y", -pitch) @ self.offset
         req.inpaint = self._inpaint(feats, presets, s, float(ctx.positions[-1, DOG.root, 2]))
         return req
@@ -271,7 +280,8 @@ class TransferStream:
             a = s + k          # take-off: the jump's first frame, generated or not
             while a > 0 and preset_for(self.modes[a - 1]).propagate_jump:
                 a -= 1
-            seen = rise[a:s + b]          # what is known of this jump so far
+            a = max(a, self._o)
+            seen = rise[a - self._o:s + b - self._o]          # what is known of this jump so far
             if seen.max() < JUMP_ARC_HUMAN_RISE_M:    # e.g. --mode jump while the human walks
                 k = b
                 continue
@@ -284,7 +294,7 @@ class TransferStream:
         return arc
 
     def _inpaint(self, feats, presets: list[Preset], s: int, ctx_root_z: float = M_Q_WALK) -> list:
-        sl = slice(s, s + WINDOW)
+        sl = slice(s - self._o, s - self._o + WINDOW)
         out = []
         new = np.zeros(WINDOW, dtype=bool)
         new[CONTEXT:] = True                      # the context frames are conditioned already
