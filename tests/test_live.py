@@ -70,6 +70,20 @@ def test_empty_room_leaves_the_dog_idle(tmp_path):
     assert 0.35 < np.median(root[:, 2]) < 0.55                   # standing
 
 
+def test_walking_in_and_sitting_down_is_no_jump(tmp_path):
+    """The man walks in (legs cut off by the image at first) and sits on the sofa, at 5 fps.
+    Regressions: the standing height calibrated low on the entry frames read standing up as a
+    jump, and the feet swinging up while sitting down read as a jump."""
+    if not (CKPT / "fullbody.pt").is_file():
+        pytest.skip("no committed checkpoints")
+    r = _live("--source", SESSIONS / "fall_sit_enter_sit.jsonl", "--json", tmp_path / "s.json")
+    assert r.returncode == 0, r.stderr[-2000:]
+    modes = json.loads((tmp_path / "s.json").read_text())["modes"]
+    assert not any(m["mode"].startswith("jump") for m in modes)
+    seated = [m for m in modes if m["mode"].startswith("sit")]
+    assert seated and seated[-1]["end_s"] - seated[-1]["start_s"] > 5     # seated from ~31 s to the end
+
+
 def test_bad_input_is_one_line(tmp_path):
     r = _live("--source", tmp_path / "missing.mp4")
     assert r.returncode == 2 and "Traceback" not in r.stderr

@@ -48,13 +48,28 @@ def facing_yaw(pos: np.ndarray) -> np.ndarray:
     return np.unwrap(np.arctan2(f[:, 1], f[:, 0]))
 
 
-def standing_height(pelvis_z: np.ndarray, foot_z: np.ndarray) -> float:
+#: a standing pelvis is at least this many leg lengths (hip-knee-ankle) above the floor: over
+#: the human clips the ratio is 1.031-1.177 (the ankle's height and the skeleton's hip joints)
+STANDING_OVER_LEG = 1.03
+
+
+def leg_length(pos: np.ndarray) -> float:
+    """Median hip-knee-ankle length over both legs and all frames (m); pose independent."""
+    legs = [np.linalg.norm(pos[:, H[f"{s}_hip"]] - pos[:, H[f"{s}_knee"]], axis=-1)
+            + np.linalg.norm(pos[:, H[f"{s}_knee"]] - pos[:, H[f"{s}_ankle"]], axis=-1) for s in "lr"]
+    return float(np.median(np.concatenate(legs)))
+
+
+def standing_height(pelvis_z: np.ndarray, foot_z: np.ndarray, leg: float = 0.0) -> float:
     """Standing pelvis height: the 75th percentile of pelvis height over frames with both feet
     near the floor (walking and standing dominate those; sitting lowers, jumping has feet up).
-    Falls back to the whole clip's 75th percentile."""
+    Falls back to the whole clip's 75th percentile.  Never below STANDING_OVER_LEG x ``leg``:
+    a live session that starts with a person crouching into view, or sitting, would otherwise
+    calibrate low and read standing up as a jump (the sofa video: 0.56-0.68 m in the first
+    3 s against 0.82 m standing)."""
     both_down = foot_z.max(axis=1) < 0.15
     sel = pelvis_z[both_down] if both_down.sum() >= 10 else pelvis_z
-    return float(np.percentile(sel, 75))
+    return max(float(np.percentile(sel, 75)), STANDING_OVER_LEG * leg)
 
 
 def human_features(pos: np.ndarray, standing_pelvis_z: float | None = None) -> HumanFeatures:
@@ -67,7 +82,7 @@ def human_features(pos: np.ndarray, standing_pelvis_z: float | None = None) -> H
     foot = np.stack([np.minimum(pos[:, H["l_ankle"], 2], pos[:, H["l_toe"], 2]),
                      np.minimum(pos[:, H["r_ankle"], 2], pos[:, H["r_toe"], 2])], axis=1)
     pelvis_z = pos[:, H["pelvis"], 2]
-    m_h = standing_pelvis_z if standing_pelvis_z is not None else standing_height(pelvis_z, foot)
+    m_h = standing_pelvis_z if standing_pelvis_z is not None else standing_height(pelvis_z, foot, leg_length(pos))
     return HumanFeatures(
         root_xy=pos[:, H["pelvis"], :2].copy(), heading=facing_yaw(pos), head_yaw=head_yaw,
         head_pitch=pitch, pelvis_z=pelvis_z.copy(),

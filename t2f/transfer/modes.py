@@ -27,6 +27,8 @@ class AutoThresholds:
     takeoff_rise: float = 1.02       # a jump took off after the last frame below this (and
                                      # feet below jump_feet_exit_m)
     jump_min_air_s: float = 0.2      # feet up this long (a running stride's flight is shorter)
+    jump_min_rel_z: float = 0.95     # ... with the pelvis at least this high: feet swinging up
+                                     # while the pelvis drops is sitting down (the sofa video)
     jump_hold_s: float = 1.0         # stay in jump this long after landing: the root-height map
                                      # brings the dog back down to walking height
     jump_max_s: float = 1.5          # airborne longer than this is not a jump: the person stands
@@ -91,7 +93,7 @@ class AutoMode:
             if self.elevated or (down and t - self.last_air / self.fps > th.jump_hold_s):
                 new = "walk"
         elif up and not self.elevated and m in ("walk", "run") and (
-                rel_z > th.jump_rise_enter or air_s >= th.jump_min_air_s) and (
+                rel_z > th.jump_rise_enter or (air_s >= th.jump_min_air_s and rel_z >= th.jump_min_rel_z)) and (
                 (i - self.last_seated) / self.fps > th.seated_block_s):
             new = "jump"
             self.took_off = self.grounded + 1
