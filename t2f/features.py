@@ -40,8 +40,9 @@ HEAD_ROT_IN_FULL = np.array(joint_channels(DOG.head)[3:])
 
 
 def forward_yaw(rot: torch.Tensor) -> torch.Tensor:
-    """(..., 3, 3) root rotation -> (...,) heading yaw (the Hips' local -x is forward)."""
-    fwd = -rot[..., :, 0]
+    """(..., 3, 3) root rotation -> (...,) heading yaw of DOG.root_forward_local (MANN: the
+    Hips' local -x), as t2f.dogmotion.root_heading."""
+    fwd = rot @ torch.as_tensor(DOG.root_forward_local, dtype=rot.dtype)
     return torch.atan2(fwd[..., 1], fwd[..., 0])
 
 

@@ -142,8 +142,14 @@ class FullBodyStage:
 
 
 def heading_cs(root6d: torch.Tensor) -> torch.Tensor:
-    """Root 6D rotation (..., 6) -> unit (cos, sin) of the forward heading (local -x axis)."""
-    fwd = -root6d[..., 0:2]
+    """Root 6D rotation (..., 6: the first two columns) -> unit (cos, sin) of the forward
+    heading, DOG.root_forward_local turned into the world (third column = first x second)."""
+    f = [float(v) for v in DOG.root_forward_local]
+    c0, c1 = root6d[..., 0:3], root6d[..., 3:6]
+    fwd = f[0] * c0 + f[1] * c1
+    if f[2] != 0:
+        fwd = fwd + f[2] * torch.linalg.cross(c0, c1)
+    fwd = fwd[..., :2]
     return fwd / fwd.norm(dim=-1, keepdim=True).clamp_min(1e-6)
 
 

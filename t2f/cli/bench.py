@@ -1,11 +1,14 @@
 """t2f-bench: generation speed on this machine.
 
 usage: t2f-bench [--json FILE] [--windows N] [--steps K] [--threads T] [--checkpoints DIR]
+                 [--human CLIP] [--retarget-threads T]
 
 Milliseconds per 32-frame window for stage 1, stage 2 and both (25 DDIM steps, batch 1,
-torch.inference_mode, median of N >= 20 windows), and the wall time of a 10-second
-autoregressive rollout (20 windows with blending).  The paper: 203 ms per window for both
-stages on an RTX 4090; our bar is 200 ms on 2 CPU cores.
+torch.inference_mode, median of N >= 20 windows), the wall time of a 10-second
+autoregressive rollout (20 windows with blending), and of retargeting the first 10 s of a
+human clip as t2f-retarget does (auto mode, smoothing and paw pinning, 2 threads).  The paper:
+203 ms per window for both stages and 4 s per 10 s clip on an RTX 4090; our bars are 200 ms
+and 4 s on this 2-core CPU.
 """
 from __future__ import annotations
 
@@ -19,6 +22,8 @@ import numpy as np
 
 from t2f.cli import fail
 
+DEFAULT_HUMAN = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "human" / "sit_chair" / "samp_chair_mo_full.npz"
+
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="t2f-bench", description=__doc__.split("\n\n")[0],
@@ -29,6 +34,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=25)
     ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     ap.add_argument("--checkpoints", default=None)
+    ap.add_argument("--human", default=str(DEFAULT_HUMAN),
+                    help="human clip whose first 10 s are retargeted (default: the SAMP chair clip: "
+                         "walk to a chair, sit)")
+    ap.add_argument("--retarget-threads", type=int, default=2, help="torch threads for the retarget (default 2)")
     a = ap.parse_args(argv)
     if a.windows < 1:
         fail("t2f-bench", "--windows must be positive")
@@ -78,16 +87,33 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     run(gen, Forward(), pose)
     roll = time.perf_counter() - t0
+    rt = None
+    if Path(a.human).is_file():
+        from t2f.human import load_human
+        from t2f.transfer.retarget import retarget
+        h = load_human(a.human)
+        h.positions = h.positions[:600]
+        torch.set_num_threads(a.retarget_threads)
+        rt = retarget(gen, h).metrics
+        torch.set_num_threads(a.threads)
+    else:
+        print(f"t2f-bench: {a.human} not found; the retarget timing is skipped", file=sys.stderr)
     res = {
         "threads": a.threads, "ddim_steps": a.steps, "windows": a.windows,
         "stage1_params": n_params(gen.m1), "stage2_params": n_params(gen.m2),
         "stage1_ms_p50": s1[0], "stage1_ms_p90": s1[1], "stage2_ms_p50": s2[0], "stage2_ms_p90": s2[1],
         "window_ms_p50": both[0], "window_ms_p90": both[1], "rollout_10s_wall_s": roll,
     }
+    if rt is not None:
+        res.update({"retarget_clip": str(a.human), "retarget_seconds": rt["seconds"],
+                    "retarget_wall_s": rt["wall_s"], "retarget_threads": a.retarget_threads})
     print(f"{'':12s}{'p50 ms':>9s}{'p90 ms':>9s}")
     for k, v in (("stage 1", s1), ("stage 2", s2), ("both", both)):
         print(f"{k:12s}{v[0]:9.1f}{v[1]:9.1f}")
     print(f"10 s rollout: {roll:.2f} s wall ({10.0 / roll:.1f}x real time); threads {a.threads}, {a.steps} DDIM steps")
+    if rt is not None:
+        print(f"retarget {rt['seconds']:.1f} s of {Path(a.human).name}: {rt['wall_s']:.2f} s wall "
+              f"({a.retarget_threads} threads, smoothing + paw pinning)")
     if a.json:
         Path(a.json).parent.mkdir(parents=True, exist_ok=True)
         Path(a.json).write_text(json.dumps(res, indent=2))
