@@ -1,7 +1,7 @@
 """t2f-retarget: turn a human clip into dog motion on the MANN skeleton.
 
 usage: t2f-retarget HUMAN.bvh|HUMAN.npz -o DOG.bvh [--mode MODE] [--gamma G] [--tau T]
-                    [--seed N] [--steps K] [--json METRICS.json] [--plot PLOT.png]
+                    [--seed N] [--steps K] [--start stand|sit] [--json METRICS.json] [--plot PLOT.png]
 
 MODE is `auto` (default: chosen per moment from the human signal), a preset
 (walk, run, jump, sit, lie, puppeteer, look, nolook; combine with +, e.g. walk+puppeteer),
@@ -30,6 +30,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tau", type=float, default=0.8, help="inpainting stops after this fraction of steps")
     ap.add_argument("--steps", type=int, default=25, help="DDIM steps (default 25)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--start", choices=("stand", "sit"), default="stand",
+                    help="the dog's pose before the first frame (from the MANN data; default stand)")
     ap.add_argument("--json", default=None, help="metrics JSON")
     ap.add_argument("--plot", default=None, help="top view, heights with mode bands, paw contacts")
     ap.add_argument("--no-footlock", action="store_true", help="no paw pinning (t2f.footlock)")
@@ -67,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         res = retarget(gen, human, mode=a.mode, gamma=a.gamma, seed=a.seed, progress=True, on_window=keep,
-                       footlock=not a.no_footlock, smooth=not a.no_smooth)
+                       footlock=not a.no_footlock, smooth=not a.no_smooth, start=a.start)
     except KeyboardInterrupt:
         if done:
             import numpy as np

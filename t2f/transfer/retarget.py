@@ -27,10 +27,11 @@ class RetargetResult:
 
 def retarget(gen: Generator, human: HumanMotion, mode: str = "auto", gamma: float | None = None,
              seed: int = 0, progress: bool = False, on_window=None, footlock: bool = True,
-             smooth: bool = True) -> RetargetResult:
-    """Retarget a whole clip (60 fps).  ``on_window(dog_frames)`` sees every completed window
-    (used to write partial output as it goes)."""
-    st = TransferStream(gen, mode=mode, gamma=gamma, seed=seed, footlock=footlock, smooth=smooth)
+             smooth: bool = True, start: str = "stand") -> RetargetResult:
+    """Retarget a whole clip (60 fps) from a default ``start`` pose (stand / sit, taken from
+    MANN).  ``on_window(dog_frames)`` sees every completed window (used to write partial
+    output as it goes)."""
+    st = TransferStream(gen, mode=mode, gamma=gamma, seed=seed, footlock=footlock, smooth=smooth, start=start)
     t0 = time.perf_counter()
     n = human.n_frames
     bar = tqdm(total=n, desc="retarget", unit="frame", disable=not progress)
