@@ -11,7 +11,8 @@ end-to-end latency and the current mode.  Ctrl-C stops and flushes every output:
 preview video (camera with landmarks beside the MuJoCo dog), the recording and the stats JSON
 hold everything up to that moment.  A camera drops stale frames when pose estimation falls
 behind; a file or a session uses every frame (as fast as the CPU allows, or at its own pace with
---realtime).  MODE as in t2f-retarget (default auto).
+--realtime).  MODE as in t2f-retarget (default auto).  Without any output option the dog
+motion goes to SOURCE-NAME_dog.bvh in the current folder.
 """
 from __future__ import annotations
 
@@ -115,6 +116,12 @@ def main(argv: list[str] | None = None) -> int:
         except (ImportError, RuntimeError, ValueError) as e:
             fail("t2f-live", f"pose estimator: {str(e).splitlines()[0]}")
 
+    if not (a.bvh or a.video or a.rig or a.viewer or a.json or a.record):
+        # nothing asked for: keep the dog motion anyway (a run should never end with nothing)
+        stem = "oak" if is_camera else Path(a.source).stem
+        a.bvh = f"{stem}_dog.bvh"
+        print(f"t2f-live: no output given; writing the dog motion to {a.bvh} "
+              "(choose with --bvh, --video, --rig, --viewer)", file=sys.stderr)
     sinks, ref = [], {"preview": bool(a.video)}
     try:
         if a.bvh:

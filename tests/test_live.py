@@ -1,5 +1,6 @@
 """t2f-live end to end on committed recorded sessions (real pose results, real generator)."""
 import json
+import os
 import subprocess
 import sys
 
@@ -82,6 +83,21 @@ def test_walking_in_and_sitting_down_is_no_jump(tmp_path):
     assert not any(m["mode"].startswith("jump") for m in modes)
     seated = [m for m in modes if m["mode"].startswith("sit")]
     assert seated and seated[-1]["end_s"] - seated[-1]["start_s"] > 5     # seated from ~31 s to the end
+
+
+def test_no_output_option_still_writes_the_bvh(tmp_path):
+    """`t2f-live --source X` alone (the brief's command) keeps the dog motion on disk."""
+    if not (CKPT / "fullbody.pt").is_file():
+        pytest.skip("no committed checkpoints")
+    src = tmp_path / "tennis.jsonl"
+    src.write_text("\n".join((SESSIONS / "tennis_jump.jsonl").read_text().splitlines()[:40]) + "\n")
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    r = subprocess.run([sys.executable, "-m", "sim.live", "--quiet", "--source", str(src)],
+                       capture_output=True, text=True, cwd=tmp_path, env=env, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "writing the dog motion to tennis_dog.bvh" in r.stderr
+    m = load_dog_bvh(tmp_path / "tennis_dog.bvh")
+    assert m.n_frames > 60 and np.isfinite(m.positions).all()
 
 
 def test_bad_input_is_one_line(tmp_path):
