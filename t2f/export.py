@@ -38,7 +38,7 @@ def export(src: Path, out_dir: Path) -> dict:
     }
 
 
-def card(rows: list[dict]) -> str:
+def card(rows: list[dict], notes: list[str] = ()) -> str:
     out = ["# Two2Four checkpoints (shipped with the kit)", "",
            "Trained here on the 2-core CPU with `t2f-train` (seeded, AdamW, cosine decay, EMA 0.999),",
            "one torch thread per stage, both stages at once. Data: the 46 MANN clips in `../shared/data/mann`",
@@ -55,6 +55,8 @@ def card(rows: list[dict]) -> str:
             "Validation split (by clip, ~10 % of frames): " + ", ".join(rows[0]["val_clips"]) +
             " (`t2f/splits/mann_validation.txt`); every other clip is training data.", "",
             "Loss curves: " + ", ".join(f"`{r['stage']}_loss.png`" for r in rows) + "."]
+    if notes:
+        out += ["", "Notes:"] + [f"- {n}" for n in notes]
     return "\n".join(out) + "\n"
 
 
@@ -62,6 +64,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m t2f.export", description=__doc__.split("\n\n")[0])
     ap.add_argument("checkpoints", nargs="+")
     ap.add_argument("--out", default=str(Path(__file__).resolve().parent / "checkpoints"))
+    ap.add_argument("--note", action="append", default=[], help="a line for the model card's notes (repeatable)")
     a = ap.parse_args(argv)
     rows = []
     for c in a.checkpoints:
@@ -70,7 +73,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"python -m t2f.export: error: {p}: no such checkpoint", file=sys.stderr)
             return 2
         rows.append(export(p, Path(a.out)))
-    (Path(a.out) / "MODEL_CARD.md").write_text(card(rows))
+    (Path(a.out) / "MODEL_CARD.md").write_text(card(rows, a.note))
     for r in rows:
         print(f"{r['stage']}: {r['steps']} steps, {r['mb']:.1f} MB -> {Path(a.out) / r['file']}")
     return 0
