@@ -9,7 +9,8 @@ Mapping (the paper's "Human to Quadruped Motion Transfer"):
   stage 1 in the window frame (the generator converts);
 * head: human head yaw / pitch on top of the dog's neutral head orientation (the fixed
   retargeting offset, ``default_poses.npz: head_offset``, see ``t2f-data poses``);
-* root height (sit / lie / jump) and front-paw heights (puppeteer) by inpainting.
+* root height (sit / lie / jump) and front-paw heights (puppeteer) by inpainting
+  (t2f.transfer.heights).
 Latency: a window needs human frames up to its last frame, i.e. 0.5 s of future + compute.
 """
 from __future__ import annotations
@@ -27,17 +28,15 @@ from t2f.generator import Generator, WindowRequest
 from t2f.rollout import POSES_FILE, Rollout, default_pose
 from t2f.rotations import axis_angle_matrix, yaw_matrix
 from t2f.skeleton import DOG
-from t2f.transfer import targets
+from t2f.transfer.heights import inpaint_targets
 from t2f.transfer.features import human_features
 from t2f.transfer.modes import AutoMode, parse_mode_spec, signals
-from t2f.transfer.presets import JUMP_ARC_G, JUMP_EPS_M, JUMP_MIN_RISE_M, M_Q_WALK, STAND, Preset, parse_preset
+from t2f.transfer.presets import Preset, parse_preset
 
 FPS = 60.0
 #: the dog is never asked to cover more than this per window (m/s): a target beyond it (a
 #: human walking backwards, a tracking jump) is pulled in, and the path catches up later
 MAX_TARGET_SPEED_M_S = 4.5
-ROOT_Z_RANGE_M = (0.04, 1.3)
-GROUND_RETURN_ABOVE_M = 0.6
 #: the human features of a window are computed over this much of the latest input (s)
 HISTORY_S = 120.0
 #: nor to turn more than this per window (31 frames): in MANN, an upright dog turns at most
@@ -49,9 +48,6 @@ MAX_TURN_PER_WINDOW_DEG = 60.0
 #: resampled when its root falls below this (t2f.generator.WindowRequest.min_root_z): the 5th
 #: percentile of MANN's root height while moving at 0.3-9 m/s is 0.39-0.41 m
 STANDING_FLOOR_M = 0.36
-#: a jump arc needs the human to have risen this much (pelvis or both feet; the automatic
-#: mode enters a jump at 8 % pelvis rise or 0.10 m feet)
-JUMP_ARC_HUMAN_RISE_M = 0.08
 
 
 def postprocess(m: DogMotion, smooth: bool, footlock: bool) -> DogMotion:
@@ -256,78 +252,6 @@ class TransferStream:
             yaw = feats.head_yaw[s_o:s_o + WINDOW] + self.dheading
             pitch = feats.head_pitch[s_o:s_o + WINDOW]
             req.head_rot = yaw_matrix(yaw) @ axis_angle_matrix("Y", -pitch) @ self.offset
-        req.inpaint = self._inpaint(feats, presets, s, float(ctx.positions[-1, DOG.root, 2]))
+        req.inpaint = inpaint_targets(feats, presets, s - self._o, float(ctx.positions[-1, DOG.root, 2]),
+                                      lambda i: preset_for(self.modes[i + self._o]).propagate_jump)
         return req
-
-    def _jump_arc(self, feats, s: int, hm: list, jumping: np.ndarray) -> np.ndarray:
-        """(32,) the least root rise above walking height for the window's jump frames: a
-        dog-like arc (JUMP_ARC_G) whose peak is Table 1's map of the human's peak rise, at least
-        JUMP_MIN_RISE_M, at the human's peak but no sooner than half the arc after take-off.
-        A human hop is far shorter than a dog's jump (0.2 s vs ~0.7 s in MANN); asked to follow
-        the hop's own profile the model barely leaves the floor (CMU 131_03: 0.16 m).  One arc
-        per run of jump frames, at the highest rise seen; none unless the human rose at least
-        JUMP_ARC_HUMAN_RISE_M."""
-        arc = np.zeros(WINDOW)
-        rise = np.maximum(feats.pelvis_z - feats.standing_pelvis_z, feats.foot_lift())
-        k = 0
-        while k < WINDOW:
-            if not jumping[k]:
-                k += 1
-                continue
-            b = k
-            while b < WINDOW and jumping[b]:
-                b += 1
-            a = s + k          # take-off: the jump's first frame, generated or not
-            while a > 0 and preset_for(self.modes[a - 1]).propagate_jump:
-                a -= 1
-            a = max(a, self._o)
-            seen = rise[a - self._o:s + b - self._o]          # what is known of this jump so far
-            if seen.max() < JUMP_ARC_HUMAN_RISE_M:    # e.g. --mode jump while the human walks
-                k = b
-                continue
-            height = max(hm[k].slope * float(seen.max()), JUMP_MIN_RISE_M)
-            half = np.sqrt(2 * height / JUMP_ARC_G) * FPS          # frames from take-off to peak
-            peak = max(a + int(np.argmax(seen)), a + half)
-            t = (np.arange(s + k, s + b) - peak) / FPS
-            arc[k:b] = np.maximum(height - 0.5 * JUMP_ARC_G * t ** 2, 0.0)
-            k = b
-        return arc
-
-    def _inpaint(self, feats, presets: list[Preset], s: int, ctx_root_z: float = M_Q_WALK) -> list:
-        sl = slice(s - self._o, s - self._o + WINDOW)
-        out = []
-        new = np.zeros(WINDOW, dtype=bool)
-        new[CONTEXT:] = True                      # the context frames are conditioned already
-        hm = [p.root_height for p in presets]
-        act = np.array([h is not None for h in hm]) & new
-        if act.any():
-            m_h = feats.standing_pelvis_z
-            zh = feats.pelvis_z[sl].copy()
-            # in a jump the body leaves the floor by at least the lower foot's clearance (a
-            # tucked jump lifts the feet more than the pelvis)
-            lift = feats.foot_lift()[sl]
-            jumping = np.array([p.propagate_jump for p in presets])
-            zh[jumping] = m_h + np.maximum(zh[jumping] - m_h, lift[jumping])
-            z = np.array([h.dog_height(v, m_h) if h is not None else 0.0 for h, v in zip(hm, zh)])
-            if jumping.any():
-                z[jumping] = np.maximum(z[jumping], M_Q_WALK + self._jump_arc(feats, s, hm, jumping)[jumping])
-            z = np.clip(z, *ROOT_Z_RANGE_M)
-            # ground return: MANN holds a minute of a dog standing on a raised platform (clip
-            # D1_ex03_KAN02_006, root at 1.0-1.2 m), so after a jump the model likes to stay
-            # up; while the dog is that high and only the standing height is asked for, it is
-            # imposed through every step until the dog is back down
-            back = ctx_root_z > GROUND_RETURN_ABOVE_M and all(h is STAND for h in hm if h is not None)
-            out.append(targets.RootHeight(z, act, tau=1.0 if back else None))
-            if back:   # as for jumps, the root alone is too weak: move the front paws with it
-                out.append(targets.JumpPropagation(z, act, tau=1.0))
-            jump = act & np.array([p.propagate_jump for p in presets]) & (z > M_Q_WALK + JUMP_EPS_M)
-            if jump.any():
-                out.append(targets.JumpPropagation(z, jump))   # the generator's tau, as the paper
-        pm = [p.puppeteer for p in presets]
-        if any(p is not None for p in pm):
-            pmap = next(p for p in pm if p is not None)
-            zp = pmap.s * feats.hand_z[sl] + pmap.b             # (32, 2) left, right
-            on = (zp > pmap.min_lift_m) & np.array([p is not None for p in pm])[:, None] & new[:, None]
-            if on.any():
-                out.append(targets.PawHeight(np.clip(zp, 0.0, 1.2), on, tau=pmap.tau))
-        return out

@@ -1,0 +1,102 @@
+"""Height targets of a window: root height (stand, sit, lie, jump) and front paws (puppeteer).
+
+From the human features and the per-frame presets of one 32-frame window to the inpainting
+targets of stage 1 (t2f.transfer.targets).  Frame indices are those of the features; the
+caller says which earlier frames were jumps (a jump started in an earlier window).
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from t2f.features import CONTEXT, WINDOW
+from t2f.transfer import targets
+from t2f.transfer.features import HumanFeatures
+from t2f.transfer.presets import JUMP_ARC_G, JUMP_EPS_M, JUMP_MIN_RISE_M, M_Q_WALK, STAND, Preset
+
+FPS = 60.0
+ROOT_Z_RANGE_M = (0.04, 1.3)
+#: ground return: see inpaint_targets
+GROUND_RETURN_ABOVE_M = 0.6
+#: a jump arc needs the human to have risen this much (pelvis or both feet; the automatic
+#: mode enters a jump at 8 % pelvis rise or 0.10 m feet)
+JUMP_ARC_HUMAN_RISE_M = 0.08
+
+
+def jump_arc(feats: HumanFeatures, s: int, hm: list, jumping: np.ndarray,
+             was_jump: Callable[[int], bool]) -> np.ndarray:
+    """(32,) the least root rise above walking height for the window's jump frames: a
+    dog-like arc (JUMP_ARC_G) whose peak is Table 1's map of the human's peak rise, at least
+    JUMP_MIN_RISE_M, at the human's peak but no sooner than half the arc after take-off.
+    A human hop is far shorter than a dog's jump (0.2 s vs ~0.7 s in MANN); asked to follow
+    the hop's own profile the model barely leaves the floor (CMU 131_03: 0.16 m).  One arc
+    per run of jump frames, at the highest rise seen; none unless the human rose at least
+    JUMP_ARC_HUMAN_RISE_M.  ``was_jump(i)``: whether feature frame i (before s) was a jump."""
+    arc = np.zeros(WINDOW)
+    rise = np.maximum(feats.pelvis_z - feats.standing_pelvis_z, feats.foot_lift())
+    k = 0
+    while k < WINDOW:
+        if not jumping[k]:
+            k += 1
+            continue
+        b = k
+        while b < WINDOW and jumping[b]:
+            b += 1
+        a = s + k          # take-off: the jump's first frame, generated or not
+        while a > 0 and was_jump(a - 1):
+            a -= 1
+        seen = rise[a:s + b]          # what is known of this jump so far
+        if seen.max() < JUMP_ARC_HUMAN_RISE_M:    # e.g. --mode jump while the human walks
+            k = b
+            continue
+        height = max(hm[k].slope * float(seen.max()), JUMP_MIN_RISE_M)
+        half = np.sqrt(2 * height / JUMP_ARC_G) * FPS          # frames from take-off to peak
+        peak = max(a + int(np.argmax(seen)), a + half)
+        t = (np.arange(s + k, s + b) - peak) / FPS
+        arc[k:b] = np.maximum(height - 0.5 * JUMP_ARC_G * t ** 2, 0.0)
+        k = b
+    return arc
+
+
+def inpaint_targets(feats: HumanFeatures, presets: list[Preset], s: int, ctx_root_z: float,
+                    was_jump: Callable[[int], bool]) -> list:
+    """The stage-1 inpainting targets of the window starting at feature frame s, whose
+    per-frame presets are ``presets`` (32) and whose context root is ``ctx_root_z`` high."""
+    sl = slice(s, s + WINDOW)
+    out = []
+    new = np.zeros(WINDOW, dtype=bool)
+    new[CONTEXT:] = True                      # the context frames are conditioned already
+    hm = [p.root_height for p in presets]
+    act = np.array([h is not None for h in hm]) & new
+    if act.any():
+        m_h = feats.standing_pelvis_z
+        zh = feats.pelvis_z[sl].copy()
+        # in a jump the body leaves the floor by at least the lower foot's clearance (a
+        # tucked jump lifts the feet more than the pelvis)
+        lift = feats.foot_lift()[sl]
+        jumping = np.array([p.propagate_jump for p in presets])
+        zh[jumping] = m_h + np.maximum(zh[jumping] - m_h, lift[jumping])
+        z = np.array([h.dog_height(v, m_h) if h is not None else 0.0 for h, v in zip(hm, zh)])
+        if jumping.any():
+            z[jumping] = np.maximum(z[jumping], M_Q_WALK + jump_arc(feats, s, hm, jumping, was_jump)[jumping])
+        z = np.clip(z, *ROOT_Z_RANGE_M)
+        # ground return: MANN holds a minute of a dog standing on a raised platform (clip
+        # D1_ex03_KAN02_006, root at 1.0-1.2 m), so after a jump the model likes to stay
+        # up; while the dog is that high and only the standing height is asked for, it is
+        # imposed through every step until the dog is back down
+        back = ctx_root_z > GROUND_RETURN_ABOVE_M and all(h is STAND for h in hm if h is not None)
+        out.append(targets.RootHeight(z, act, tau=1.0 if back else None))
+        if back:   # as for jumps, the root alone is too weak: move the front paws with it
+            out.append(targets.JumpPropagation(z, act, tau=1.0))
+        jump = act & jumping & (z > M_Q_WALK + JUMP_EPS_M)
+        if jump.any():
+            out.append(targets.JumpPropagation(z, jump))   # the generator's tau, as the paper
+    pm = [p.puppeteer for p in presets]
+    if any(p is not None for p in pm):
+        pmap = next(p for p in pm if p is not None)
+        zp = pmap.s * feats.hand_z[sl] + pmap.b             # (32, 2) left, right
+        on = (zp > pmap.min_lift_m) & np.array([p is not None for p in pm])[:, None] & new[:, None]
+        if on.any():
+            out.append(targets.PawHeight(np.clip(zp, 0.0, 1.2), on, tau=pmap.tau))
+    return out
