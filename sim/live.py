@@ -127,7 +127,7 @@ def main(argv: list[str] | None = None) -> int:
         if a.bvh:
             sinks.append(BvhSink(a.bvh))
         if a.video:
-            sinks.append(VideoSink(a.video, fps=source.fps or 30.0))
+            sinks.append(VideoSink(a.video, fps=source.fps or 30.0, drop=is_camera))
         if a.rig:
             sinks.append(RigSink(a.rig, a.port, a.protocol))
         if a.viewer:

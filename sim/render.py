@@ -81,12 +81,15 @@ class DogRenderer:
     """
 
     def __init__(self, dog: DogModel | None = None, width: int = 640, height: int = 480,
-                 camera: FollowCamera | None = None, shadows_reflections: bool = False):
+                 camera: FollowCamera | None = None, shadows_reflections: bool = False,
+                 msaa: int | None = None):
         self.dog = dog or load_dog()
         self.shadows_reflections = shadows_reflections
         self.width, self.height = int(width), int(height)
         self.camera_config = camera or FollowCamera()
         m = self.dog.model
+        if msaa is not None:     # multisampling: 0 renders 1.8x faster on software GL (jaggier)
+            m.vis.quality.offsamples = int(msaa)
         m.vis.global_.offwidth = max(m.vis.global_.offwidth, self.width)
         m.vis.global_.offheight = max(m.vis.global_.offheight, self.height)
         _headless_backend()

@@ -52,23 +52,70 @@ class StatsSink(Sink):
 
 
 class VideoSink(Sink):
-    """Side-by-side preview: the camera with landmarks | the MuJoCo dog at the same moment."""
+    """Side-by-side preview: the camera with landmarks | the MuJoCo dog at the same moment.
 
-    def __init__(self, path: str | Path, fps: float, dog_width: int = 480):
-        from sim.render import DogRenderer
-        self.path, self.fps = Path(path), fps
-        self.renderer = DogRenderer(width=dog_width, height=PREVIEW_H)
+    Rendering (software GL, ~30 ms a frame without multisampling) runs in its own thread, so it
+    overlaps generation instead of adding to it.  From a file every frame is kept (the queue
+    applies back-pressure); from a camera (``drop``) a frame the renderer has no room for is
+    dropped and counted, so the preview never delays the dog."""
+
+    QUEUE = 32
+
+    def __init__(self, path: str | Path, fps: float, dog_width: int = 480, drop: bool = False):
+        import queue
+        import threading
+        self.path, self.fps, self.dog_width, self.drop = Path(path), fps, dog_width, drop
         self.writer = None
-        self.frames = 0
+        self.frames = self.dropped = 0
+        self.q: queue.Queue = queue.Queue(maxsize=self.QUEUE)
+        self._ready = threading.Event()
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._work, name="preview-video", daemon=True)
+        self._thread.start()
+        self._ready.wait()
+        if self._error is not None:          # GL unavailable: a set-up error, raised here
+            raise self._error
 
     def camera_frame(self, t: float, image: np.ndarray, pipe) -> None:
         pos = pipe.dog_frame_at(t)
-        if pos is None:
+        if pos is None or not self._thread.is_alive():
             return
-        dog = cv2.cvtColor(self.renderer.render_positions(pos), cv2.COLOR_RGB2BGR)
+        item = (t, image, pos.copy(), pipe.stats.mode)
+        if self.drop:
+            import queue
+            try:
+                self.q.put_nowait(item)
+            except queue.Full:
+                self.dropped += 1
+        else:
+            import queue
+            while self._thread.is_alive():       # the worker may have died on a GL error
+                try:
+                    self.q.put(item, timeout=0.5)
+                    return
+                except queue.Full:
+                    continue
+
+    def _work(self) -> None:
+        from sim.render import DogRenderer
+        try:       # the GL context belongs to the thread that creates it
+            renderer = DogRenderer(width=self.dog_width, height=PREVIEW_H, msaa=0)
+        except BaseException as e:
+            self._error = e
+            self._ready.set()
+            return
+        self._ready.set()
+        try:
+            while (item := self.q.get()) is not None:
+                self._write(renderer, *item)
+        finally:
+            renderer.close()
+
+    def _write(self, renderer, t: float, image: np.ndarray, pos: np.ndarray, mode: str) -> None:
+        dog = cv2.cvtColor(renderer.render_positions(pos), cv2.COLOR_RGB2BGR)
         cam = cv2.resize(image, (int(round(image.shape[1] * PREVIEW_H / image.shape[0])), PREVIEW_H))
         frame = np.concatenate([cam, dog], axis=1)
-        cv2.putText(frame, f"{t:5.2f} s  dog: {pipe.stats.mode}", (cam.shape[1] + 8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6,
+        cv2.putText(frame, f"{t:5.2f} s  dog: {mode}", (cam.shape[1] + 8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6,
                     (255, 255, 255), 1, cv2.LINE_AA)
         if self.writer is None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -78,9 +125,13 @@ class VideoSink(Sink):
         self.frames += 1
 
     def close(self, pipe) -> None:
+        if self._thread.is_alive():
+            self.q.put(None)             # everything queued is still written
+            self._thread.join()
         if self.writer is not None:
             self.writer.release()
-        self.renderer.close()
+        pipe.reports["preview_frames"] = self.frames
+        pipe.reports["preview_frames_dropped"] = self.dropped
 
 
 class RigSink(Sink):

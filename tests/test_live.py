@@ -100,6 +100,23 @@ def test_no_output_option_still_writes_the_bvh(tmp_path):
     assert m.n_frames > 60 and np.isfinite(m.positions).all()
 
 
+def test_preview_video_has_every_frame(tmp_path):
+    """--video renders the dog in its own thread; from a file or session no frame is lost."""
+    if not (CKPT / "fullbody.pt").is_file():
+        pytest.skip("no committed checkpoints")
+    import cv2
+    src = tmp_path / "tennis.jsonl"
+    src.write_text("\n".join((SESSIONS / "tennis_jump.jsonl").read_text().splitlines()[:61]) + "\n")
+    r = _live("--source", src, "--video", tmp_path / "p.mp4", "--json", tmp_path / "s.json")
+    assert r.returncode == 0, r.stderr[-2000:]
+    s = json.loads((tmp_path / "s.json").read_text())
+    c = cv2.VideoCapture(str(tmp_path / "p.mp4"))
+    n = int(c.get(cv2.CAP_PROP_FRAME_COUNT))
+    ok, frame = c.read()
+    assert ok and frame.shape[0] == 360 and frame.shape[1] > 480          # camera | dog side by side
+    assert s["preview_frames_dropped"] == 0 and n == s["preview_frames"] >= 55     # 60 frames in
+
+
 def test_bad_input_is_one_line(tmp_path):
     r = _live("--source", tmp_path / "missing.mp4")
     assert r.returncode == 2 and "Traceback" not in r.stderr
