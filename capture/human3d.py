@@ -50,6 +50,16 @@ TORSO_POINTS = tuple(LM[n] for n in ("left_shoulder", "right_shoulder", "left_hi
 # landmarks that fix the translation: face reference points and the body, not the fingers
 FIT_POINTS = tuple([0, 7, 8] + list(range(11, 17)) + list(range(23, 33)))
 SURFACE_TO_JOINT_M = 0.08                    # depth sees the skin; the torso joints lie behind it
+LEG_POINTS = tuple(LM[n] for n in ("left_knee", "right_knee", "left_ankle", "right_ankle", "left_heel",
+                                   "right_heel", "left_foot_index", "right_foot_index"))
+ANKLE_HEIGHT_M = 0.07                        # ankle joint above the sole, standing
+
+
+def _facing(body: np.ndarray) -> float:
+    """Facing yaw (rad) of a gravity-frame body from its hip and shoulder lines."""
+    lr = (body[LM["left_hip"]] - body[LM["right_hip"]]) + (body[LM["left_shoulder"]] - body[LM["right_shoulder"]])
+    f = np.cross(lr, np.array([0.0, 0.0, 1.0]))
+    return math.atan2(float(f[1]), float(f[0]))
 
 
 def _mix(names: tuple[str, ...], p: np.ndarray) -> np.ndarray:
@@ -154,6 +164,8 @@ class HumanTracker:
         self._f_dist = OneEuroFilter(c.distance_cutoff_hz, c.distance_beta)
         self._f_pos = OneEuroFilter(c.position_cutoff_hz, c.position_beta)
         self._last_feet: tuple[float, np.ndarray] | None = None   # (t_s, (2, 2) foot px)
+        self._feet_seen = False
+        self._last_legs: tuple[float, np.ndarray] | None = None   # (facing yaw, leg points)
 
     @property
     def pitch_rad(self) -> float:
@@ -178,6 +190,7 @@ class HumanTracker:
         self._f_dist.reset()
         self._f_pos.reset()
         self._last_feet = None
+        self._last_legs = None
 
     def update(self, result: CaptureResult) -> HumanFrame:
         c, pose = self.config, result.pose
@@ -200,11 +213,40 @@ class HumanTracker:
         body = w @ a.T                                    # (33, 3) hip-centred, gravity frame
         root = a @ t                                      # hip centre, camera at the origin
         root[:2] = self._f_pos(root[:2], result.t_s, scale=1.0)
-        lowest_local = float(body[list(FOOT_POINTS), 2].min())
         clearance = self._clearance(result, body, root)
+        body = self._legs_if_unseen(body)
+        lowest_local = float(body[list(FOOT_POINTS), 2].min())
         pelvis_z = -lowest_local + clearance              # own pose plus the image's airborne part
         joints = to_canonical(body) + np.array([root[0], root[1], pelvis_z])
         return HumanFrame(result.t_s, True, joints, pelvis_z, clearance)
+
+    def _legs_if_unseen(self, body: np.ndarray) -> np.ndarray:
+        """With no foot in the picture (out of the image or hidden) the network's legs are a
+        guess, and a crouched guess reads as sitting (the sofa video: a man walking in with
+        his legs below the image sat the dog down).  Then the legs of the last frame that
+        showed a foot are kept (turned with the body), or straight standing legs before any."""
+        legs = list(LEG_POINTS)
+        yaw = _facing(body)
+        if self._feet_seen:
+            self._last_legs = (yaw, body[legs].copy())
+            return body
+        body = body.copy()
+        if self._last_legs is not None:
+            y0, lg = self._last_legs
+            c, s_ = math.cos(yaw - y0), math.sin(yaw - y0)
+            body[legs] = lg @ np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]]).T
+            return body
+        fwd = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+        down = np.array([0.0, 0.0, -1.0])
+        for side in ("left", "right"):
+            hip, knee, ankle = (LM[f"{side}_{j}"] for j in ("hip", "knee", "ankle"))
+            thigh = float(np.linalg.norm(body[knee] - body[hip]))
+            shin = float(np.linalg.norm(body[ankle] - body[knee]))
+            body[knee] = body[hip] + thigh * down
+            body[ankle] = body[knee] + shin * down
+            body[LM[f"{side}_heel"]] = body[ankle] + ANKLE_HEIGHT_M * down - 0.05 * fwd
+            body[LM[f"{side}_foot_index"]] = body[ankle] + ANKLE_HEIGHT_M * down + 0.15 * fwd
+        return body
 
     def _clearance(self, result: CaptureResult, body: np.ndarray, root: np.ndarray) -> float:
         """Height of the lowest foot point above the floor (m), 0 while the feet are unseen.
@@ -234,6 +276,7 @@ class HumanTracker:
             self._floor.popleft()
         if self._floor:
             self._floor_z = float(np.median([z for _, z in self._floor]))
+        self._feet_seen = any(seen)
         if not any(seen) or self._floor_z is None:
             return 0.0
         lowest = min(z for z, s in zip(foot_z, seen) if s)

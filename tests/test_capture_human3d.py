@@ -128,6 +128,26 @@ def test_sitting_drops_the_pelvis_and_the_empty_room_has_nobody(fall_sit: list[C
     assert walking - sitting > 0.25 and sitting < 0.6
 
 
+def test_legs_out_of_the_picture_do_not_crouch(fall_sit: list[CaptureResult]) -> None:
+    """23.0-23.7 s: the man walks in close to the camera, his legs below the image; the
+    network guesses crouched legs there (pelvis 0.40-0.57 m before the fix).  With no foot in
+    view the tracker stands him on straight legs, later on the last legs it saw.  Streaming, as
+    live: the camera pitch is not known yet on those first frames."""
+    tracker = HumanTracker()
+    frames = [tracker.update(r) for r in fall_sit]
+    t = np.array([f.t_s for f in frames])
+    present = np.array([f.present for f in frames])
+    root = np.array([f.root_height_m for f in frames])
+    entry = (t >= 22.9) & (t <= 23.7) & present
+    assert entry.sum() >= 3
+    walking = np.nanmedian(root[(t > 24.5) & (t < 29.0)])
+    assert np.all(root[entry] > 0.85 * walking)
+    # the legs keep their bone lengths
+    p = np.stack([f.positions for f in frames])[entry]
+    thigh = np.linalg.norm(p[:, HJ["l_knee"]] - p[:, HJ["l_hip"]], axis=-1)
+    assert np.all((thigh > 0.25) & (thigh < 0.6))
+
+
 def test_replay_is_deterministic(fall_sit: list[CaptureResult]) -> None:
     a, b = track_human(fall_sit), track_human(read_session(SESSIONS / "fall_sit_enter_sit.jsonl")[1])
     assert np.array_equal(a.positions, b.positions, equal_nan=True)

@@ -74,7 +74,8 @@ def test_empty_room_leaves_the_dog_idle(tmp_path):
 def test_walking_in_and_sitting_down_is_no_jump(tmp_path):
     """The man walks in (legs cut off by the image at first) and sits on the sofa, at 5 fps.
     Regressions: the standing height calibrated low on the entry frames read standing up as a
-    jump, and the feet swinging up while sitting down read as a jump."""
+    jump, the feet swinging up while sitting down read as a jump, and the network's guessed
+    (crouched) legs while his feet were out of the picture read as sitting."""
     if not (CKPT / "fullbody.pt").is_file():
         pytest.skip("no committed checkpoints")
     r = _live("--source", SESSIONS / "fall_sit_enter_sit.jsonl", "--json", tmp_path / "s.json")
@@ -83,6 +84,8 @@ def test_walking_in_and_sitting_down_is_no_jump(tmp_path):
     assert not any(m["mode"].startswith("jump") for m in modes)
     seated = [m for m in modes if m["mode"].startswith("sit")]
     assert seated and seated[-1]["end_s"] - seated[-1]["start_s"] > 5     # seated from ~31 s to the end
+    # walking in with the legs below the image is not sitting (session time 0 = video 15 s)
+    assert all(m["start_s"] > 14.0 for m in seated)
 
 
 def test_no_output_option_still_writes_the_bvh(tmp_path):
