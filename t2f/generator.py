@@ -18,7 +18,7 @@ from t2f.dogmotion import DogMotion
 from t2f.features import (CONTACT_SLICE, CONTEXT, FULL_CH, N_JOINTS, STAGE1_CH, WINDOW,
                           Normalizer, from_window, pack, to_window, unpack, window_frame)
 from t2f.kinematics import fk_torch, global_to_local_rot
-from t2f.rotations import sixd_to_matrix, yaw_matrix
+from t2f.rotations import yaw_matrix
 from t2f.skeleton import DOG
 from t2f.stages import FullBodyStage, TrajectoryStage
 from t2f.unet import TemporalUNet, UNetConfig

@@ -7,7 +7,6 @@ Only *positions* are used downstream, so every source feeds the same path.
 """
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from t2f.bvh import Bvh, read_bvh
-from t2f.convention import FPS, resample_linear, resample_rotations, yup_to_zup_points
+from t2f.convention import FPS, resample_linear, yup_to_zup_points
 from t2f.kinematics import fk_numpy
 from t2f.skeleton import H, HEAD_TO_CROWN_M, HUMAN_JOINTS, HUMAN_NAME_MAPS, HUMAN_SIGNATURES, HUMAN_UNITS
 

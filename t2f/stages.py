@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import torch
 
 from t2f.features import (CONTEXT, FULL_CH, HEAD_ROT_IN_FULL, N_JOINTS, STAGE1_CH, STAGE1_IN_FULL,
-                          STAGE1_JOINTS, CONTACT_SLICE, JOINT_CH, Normalizer)
+                          CONTACT_SLICE, JOINT_CH, Normalizer)
 from t2f.kinematics import positions_from_global_rot
 from t2f.rotations import sixd_to_matrix
 from t2f.skeleton import DOG

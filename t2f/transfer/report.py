@@ -31,7 +31,7 @@ def human_clips(root: Path) -> list[Path]:
 
 
 def behaviour_check(category: str, res, human) -> tuple[bool | None, str]:
-    m, dog, st = res.metrics, res.dog, res.stream
+    m, dog = res.metrics, res.dog
     if category in ("walk", "run"):
         tt, dt = m["target_travel_m"], m["dog_travel_m"]
         ratio = dt / max(tt, 1e-6)

@@ -9,7 +9,7 @@ import numpy as np
 from tqdm import tqdm
 
 from t2f.dogmotion import DogMotion, root_heading
-from t2f.features import CONTEXT, NEW_FRAMES, WINDOW
+from t2f.features import NEW_FRAMES, WINDOW
 from t2f.generator import Generator
 from t2f.human import HumanMotion
 from t2f.metrics import foot_sliding, heading_error_deg, is_finite
