@@ -91,6 +91,7 @@ class FootLocker:
             p = paws[k]
             held = self.anchor[k] is not None
             planted = contact[k] > (RELEASE_P if held else CONTACT_P) and p[2] < MAX_HEIGHT_M
+            planted = planted and (held or self.fade[k] == 0)     # a fading paw is not re-pinned
             if planted and self.anchor[k] is None:
                 self.anchor[k] = np.array([p[0], p[1], max(p[2], 0.0)])
             if not planted and self.anchor[k] is not None:
@@ -99,11 +100,12 @@ class FootLocker:
                 target = self.anchor[k].copy()
                 target[2] = max(min(p[2], target[2]), 0.0)
                 if np.linalg.norm(target - p) > MAX_PULL_M:
+                    # the body moved on: fade out from the last correction, starting now
                     self.anchor[k], self.fade[k] = None, RELEASE_FRAMES
-                    continue
-                self.last_offset[k] = target - p
-                out[k] = target
-            elif self.fade[k] > 0:
+                else:
+                    self.last_offset[k] = target - p
+                    out[k] = target
+            if self.anchor[k] is None and self.fade[k] > 0:
                 w = self.fade[k] / (RELEASE_FRAMES + 1)
                 self.fade[k] -= 1
                 out[k] = p + w * self.last_offset[k]

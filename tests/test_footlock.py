@@ -43,3 +43,20 @@ def test_batched_legs_equal_frame_by_frame(fixture_cache):
     assert not np.allclose(batched.positions, pos)                     # something was pinned
     assert np.allclose(batched.positions, np.stack([p for p, _ in one]), atol=1e-12)
     assert np.allclose(batched.rotations, np.stack([r for _, r in one]), atol=1e-12)
+
+
+def test_a_released_pin_fades_instead_of_popping(fixture_cache):
+    """A skating body pulls a pinned paw beyond MAX_PULL_M: the pin lets go and fades out.
+    Regression: the paw jumped back to the body in one frame and was pinned again at once
+    (0.195 m in a frame on this clip, 1143 m/s^2 on a generated walk backwards)."""
+    ds = load_dataset(FIXTURES / "dog", progress=False)
+    m = ds.motion("D1_009_KAN01_001_excerpt")
+    pos = m.positions.copy()
+    pos[..., 0] += 0.008 * np.arange(m.n_frames)[:, None]        # skate 0.48 m/s
+    skating = DogMotion(pos, m.rotations.copy(), 60.0, m.contacts.copy())
+    locked = lock_feet(skating)
+
+    def step(x):
+        return np.linalg.norm(np.diff(x.positions[:, list(DOG.paws)], axis=0), axis=-1).max()
+    assert not np.allclose(locked.positions, pos)
+    assert step(locked) <= step(skating) + 1e-6          # never faster than the paw itself
