@@ -114,6 +114,10 @@ def bench_section(g, live) -> list[str]:
                 f"| both (one 32-frame window) | **{g['window_ms_p50']:.1f}** | {g['window_ms_p90']:.1f} |", "",
                 f"10 s autoregressive rollout: {g['rollout_10s_wall_s']:.2f} s wall (paper: 203 ms per window, a 10 s clip "
                 "in ~4 s, on an RTX 4090).", ""]
+        if "retarget_wall_s" in g:
+            out += [f"Retargeting the first {g['retarget_seconds']:.0f} s of `{Path(g['retarget_clip']).name}` as "
+                    f"`t2f-retarget` does (auto mode, smoothing and paw pinning, {g['retarget_threads']} threads): "
+                    f"**{g['retarget_wall_s']:.2f} s** (bar: 4 s).", ""]
     if live:
         b = live["budget_ms_per_input_s"]
         out += [f"Live pipeline on `{Path(live['video']).name}` ({live['input_fps']:.1f} fps, pose runtime "
