@@ -191,7 +191,7 @@ class TransferStream:
                 # a jump is recognised some frames after take-off: frames since then that are
                 # not generated yet jump too, so the dog leaves the floor with the human
                 for j in range(max(self.auto.took_off, self.ro.n_frames), i):
-                    if preset_for(self.modes[j]).gamma is not None and not self._in_range(j):
+                    if self.modes[j].split("+")[0] in ("walk", "run") and not self._in_range(j):
                         self.modes[j] = "jump" + self.modes[j][len(self.modes[j].split("+")[0]):]
                 self.auto.took_off = None
 
