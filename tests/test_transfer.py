@@ -177,3 +177,23 @@ def test_shipped_model_standing_still_for_a_minute_then_off_the_ground():
     assert 0.3 < np.median(root[:3600, 2]) < 0.55 and root[:, 2].max() < 1.5     # measured: 0.46, 1.23
     sit = retarget(Generator.from_dir(), HumanMotion(still[:120]), seed=0, start="sit")
     assert sit.dog.positions[0, DOG.root, 2] < 0.25 and np.isfinite(sit.dog.positions).all()
+
+
+def test_puppeteer_reads_hands_above_the_performers_own_feet():
+    """A raised hand on a 0.75 m deck asks for the same paw height as on the floor (001_08:
+    world hand heights stood the dog on its hind legs for 11 s)."""
+    from t2f.skeleton import H
+    from t2f.transfer import targets
+    from t2f.transfer.heights import inpaint_targets
+    h = load_human(FIXTURES / "human" / "bandai_walk_excerpt.bvh")
+    pos = h.positions[:64].copy()
+    pos[:, H["r_wrist"], 2] = pos[:, H["r_shoulder"], 2] + 0.3          # right hand up
+    presets = [parse_preset("walk+puppeteer")] * 32
+    got = []
+    for lift in (0.0, 0.75):
+        f = human_features(pos + np.array([0.0, 0.0, lift]))
+        out = [t for t in inpaint_targets(f, presets, 16, 0.47, lambda i: False) if isinstance(t, targets.PawHeight)]
+        assert len(out) == 1 and out[0].active[2:, 1].all()              # the right paw is driven
+        got.append(out[0].z)
+    assert np.allclose(got[0], got[1])
+    assert 0.4 < got[0][-1, 1] < 1.0

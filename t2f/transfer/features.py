@@ -32,6 +32,12 @@ class HumanFeatures:
     def n_frames(self) -> int:
         return self.root_xy.shape[0]
 
+    def hand_height(self) -> np.ndarray:
+        """(T, 2) left, right wrist heights above the performer's lower foot (m): an arm raised
+        on a bench or a playground deck reads as on the floor (world heights would put the
+        dog's paw ~0.6 m higher for a 0.75 m deck)."""
+        return self.hand_z - self.foot_z.min(axis=1, keepdims=True)
+
     def foot_lift(self) -> np.ndarray:
         """(T,) height of the lower foot above the clip's floor level (its 5th percentile), m:
         both feet off the floor by this much.  Computed once (treat the result as read-only)."""

@@ -95,7 +95,7 @@ def inpaint_targets(feats: HumanFeatures, presets: list[Preset], s: int, ctx_roo
     pm = [p.puppeteer for p in presets]
     if any(p is not None for p in pm):
         pmap = next(p for p in pm if p is not None)
-        zp = pmap.s * feats.hand_z[sl] + pmap.b             # (32, 2) left, right
+        zp = pmap.s * feats.hand_height()[sl] + pmap.b      # (32, 2) left, right
         on = (zp > pmap.min_lift_m) & np.array([p is not None for p in pm])[:, None] & new[:, None]
         if on.any():
             out.append(targets.PawHeight(np.clip(zp, 0.0, 1.2), on, tau=pmap.tau))
