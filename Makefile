@@ -55,7 +55,7 @@ report: install
 	$(BIN)/t2f-data spikes $(SHARED)/data/mann/D1_053_KAN01_002.bvh --plot docs/img/spikes_D1_053_KAN01_002.png
 	$(BIN)/t2f-eval reconstruct --json $(R)/reconstruct.json --plot docs/img/reconstruct_paths.png
 	$(BIN)/t2f-eval transfer --json $(R)/transfer.json --markdown $(R)/transfer.md --plots $(OUT)/retarget
-	cp $(OUT)/retarget/retarget_dataset-2_walk_normal_001.png $(OUT)/retarget/retarget_002_04.png \
+	cp $(OUT)/retarget/retarget_dataset-2_walk_normal_001.png $(OUT)/retarget/retarget_002_04.png $(OUT)/retarget/retarget_131_03.png \
 	  $(OUT)/retarget/retarget_samp_chair_mo_full.png docs/img/
 	$(BIN)/t2f-eval table --json $(R)/table3.json --markdown $(R)/table3.md --plot docs/img/table3.png
 	$(BIN)/t2f-bench --json $(R)/bench_generator.json

@@ -79,6 +79,7 @@ def transfer_section(t) -> list[str]:
     out += md.read_text().splitlines() if md.is_file() else []
     out += ["", "Plots (top view, heights with mode bands, paw contacts):", "",
             "![walk](img/retarget_dataset-2_walk_normal_001.png)", "![jump](img/retarget_002_04.png)",
+            "![hop](img/retarget_131_03.png)",
             "![sit](img/retarget_samp_chair_mo_full.png)", ""]
     return out
 
