@@ -56,6 +56,28 @@ def test_auto_mode_hysteresis():
     assert [r["mode"] for r in rng] == ["walk", "sit", "walk"]
 
 
+def test_auto_mode_no_late_jump_after_standing_up():
+    """Getting up from a seat, the tracker (sofa video, LiteRT, 5 fps) put both feet 0.14-0.23 m
+    off the floor for 1.1 s with the pelvis 1.26 x standing; the seat block ran out in the
+    middle and the dog leapt.  A jump is recognised within 0.6 s of take-off or not at all;
+    a real take-off right after the block is still a jump."""
+    fps = 60
+
+    def run(feet_up_from: int) -> list[str]:
+        am = AutoMode(fps=fps)
+        out = []
+        for i in range(int(8 * fps)):
+            t = i / fps
+            seated = t < 2.0
+            up = feet_up_from / fps <= t < feet_up_from / fps + 1.1
+            out.append(am.update(i, 0.55 if seated else (1.26 if up else 1.0), 0.18 if up else 0.0, -0.3, 0.1))
+        return out
+    late = run(int(3.2 * fps))      # "airborne" from 1.2 s after standing, block ends at 4.0 s
+    assert not any(m.startswith("jump") for m in late)
+    real = run(int(4.5 * fps))      # a take-off after the block
+    assert any(m.startswith("jump") for m in real)
+
+
 def test_auto_modes_on_real_clips():
     root = shared_path("data", "human")
     f = human_features(load_human(root / "sit_chair" / "samp_chair_mo_full.npz").positions)

@@ -82,9 +82,11 @@ def inpaint_targets(feats: HumanFeatures, presets: list[Preset], s: int, ctx_roo
             z[jumping] = np.maximum(z[jumping], M_Q_WALK + jump_arc(feats, s, hm, jumping, was_jump)[jumping])
         z = np.clip(z, *ROOT_Z_RANGE_M)
         # ground return: MANN holds a minute of a dog standing on a raised platform (clip
-        # D1_ex03_KAN02_006, root at 1.0-1.2 m), so after a jump the model likes to stay
-        # up; while the dog is that high and only the standing height is asked for, it is
-        # imposed through every step until the dog is back down
+        # D1_ex03_KAN02_006, root at 1.0-1.2 m), and the shipped stage 1 was trained on it, so
+        # after a jump it likes to stay up (002_04 without this: still 0.72-0.86 m high at the
+        # end, with it 0.44-0.46 m; a stage 1 trained without that stretch comes down by
+        # itself, see the model card); while the dog is that high and only the standing height
+        # is asked for, it is imposed through every step until the dog is back down
         back = ctx_root_z > GROUND_RETURN_ABOVE_M and all(h is STAND for h in hm if h is not None)
         out.append(targets.RootHeight(z, act, tau=1.0 if back else None))
         if back:   # as for jumps, the root alone is too weak: move the front paws with it

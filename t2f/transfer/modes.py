@@ -29,6 +29,10 @@ class AutoThresholds:
     jump_min_air_s: float = 0.2      # feet up this long (a running stride's flight is shorter)
     jump_min_rel_z: float = 0.95     # ... with the pelvis at least this high: feet swinging up
                                      # while the pelvis drops is sitting down (the sofa video)
+    jump_enter_max_air_s: float = 0.6  # a jump is recognised this soon after take-off or not at
+                                     # all: "airborne" for longer with no jump yet (held back
+                                     # after sitting) is a tracking error, not a jump (sofa video,
+                                     # 51 s: 1.1 s "in the air" while standing up at 5 fps)
     jump_hold_s: float = 1.0         # stay in jump this long after landing: the root-height map
                                      # brings the dog back down to walking height
     jump_max_s: float = 1.5          # airborne longer than this is not a jump: the person stands
@@ -92,7 +96,7 @@ class AutoMode:
         if m == "jump":
             if self.elevated or (down and t - self.last_air / self.fps > th.jump_hold_s):
                 new = "walk"
-        elif up and not self.elevated and m in ("walk", "run") and (
+        elif up and not self.elevated and m in ("walk", "run") and air_s <= th.jump_enter_max_air_s and (
                 rel_z > th.jump_rise_enter or (air_s >= th.jump_min_air_s and rel_z >= th.jump_min_rel_z)) and (
                 (i - self.last_seated) / self.fps > th.seated_block_s):
             new = "jump"
