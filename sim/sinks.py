@@ -108,6 +108,8 @@ class VideoSink(Sink):
         try:
             while (item := self.q.get()) is not None:
                 self._write(renderer, *item)
+        except Exception as e:          # reported by close(); what was written is kept
+            self._error = e
         finally:
             renderer.close()
 
@@ -132,6 +134,10 @@ class VideoSink(Sink):
             self.writer.release()
         pipe.reports["preview_frames"] = self.frames
         pipe.reports["preview_frames_dropped"] = self.dropped
+        if self._error is not None:
+            import sys
+            print(f"t2f-live: the preview video stopped after {self.frames} frames "
+                  f"({type(self._error).__name__}: {self._error}); {self.path} holds those", file=sys.stderr)
 
 
 class RigSink(Sink):
