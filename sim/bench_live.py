@@ -11,21 +11,19 @@ compute and queueing) and dropped frames.  Prints the per-stage budget per secon
 """
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import tempfile
 from pathlib import Path
 
-from t2f.cli import fail
+from t2f.cli import doc_parser, fail, write_json
+from t2f.data import SHARED_DIR
 
-DEFAULT_VIDEO = Path(__file__).resolve().parents[2] / "shared" / "data" / "video" / "gvhmr_tennis.mp4"
+DEFAULT_VIDEO = SHARED_DIR / "data" / "video" / "gvhmr_tennis.mp4"
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m sim.bench_live", description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter,
-                                 epilog="\n\n".join(__doc__.split("\n\n")[1:]))
+    ap = doc_parser("python -m sim.bench_live", __doc__)
     ap.add_argument("--video", default=str(DEFAULT_VIDEO))
     ap.add_argument("--json", default=None)
     ap.add_argument("--pose-runtime", default="cv2", choices=("cv2", "litert"))
@@ -60,8 +58,7 @@ def main(argv: list[str] | None = None) -> int:
           f"({f['pose_ms_p50']:.0f} ms x {fps:.0f} frames), generation {budget['generation_ms_per_s']:.0f} ms "
           f"({f['gen_ms_p50']:.0f} ms x 2 windows)")
     if a.json:
-        Path(a.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(a.json).write_text(json.dumps(summary, indent=2))
+        write_json(a.json, summary)
     return 0
 
 

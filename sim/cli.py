@@ -96,7 +96,8 @@ def run(args) -> dict | None:
     result = None
     if args.report or args.plot or not (args.video or args.viewer):
         from sim.reference import load_reference
-        from sim.report import compare, evaluate, plot, write_json
+        from sim.report import compare, evaluate, plot
+        from t2f.cli import write_json
         ref = load_reference()
         ev = evaluate(motion, dog, config, rollout=not args.no_rollout, retargeted=rt)
         result = compare(ev.numbers, ref)

@@ -16,7 +16,6 @@ motion goes to SOURCE-NAME_dog.bvh in the current folder.
 """
 from __future__ import annotations
 
-import argparse
 import signal
 import sys
 import time
@@ -24,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from t2f.cli import fail
+from t2f.cli import doc_parser, fail
 
 
 def capture_samples(source, estimator, record, fov, pipeline_ref):
@@ -51,9 +50,7 @@ def capture_samples(source, estimator, record, fov, pipeline_ref):
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="t2f-live", description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter,
-                                 epilog="\n\n".join(__doc__.split("\n\n")[1:]))
+    ap = doc_parser("t2f-live", __doc__)
     ap.add_argument("--source", required=True, help="a video file, 'oak' / 'oak:ID', or a recorded session (.jsonl)")
     ap.add_argument("--mode", default="auto")
     ap.add_argument("--viewer", action="store_true", help="MuJoCo viewer window (needs a display)")

@@ -24,8 +24,10 @@ from pathlib import Path
 
 import numpy as np
 
+from t2f.data import SHARED_DIR
+
 REFERENCE_PATH = Path(__file__).with_name("mann_reference.json")
-DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "mann"
+DEFAULT_DATA = SHARED_DIR / "data" / "mann"
 CONTACT_TARGET_M = 0.001
 
 

@@ -7,7 +7,6 @@ windows) / ``fail`` (worse than every real window); ``plot`` draws the time seri
 """
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -144,14 +143,6 @@ def compare(numbers: dict, reference: dict) -> dict:
     res["verdict"] = ("fail" if "fail" in status.values() else
                       "warn" if "warn" in status.values() else "ok")
     return res
-
-
-def write_json(path: str | os.PathLike, report: dict) -> None:
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    tmp = p.with_suffix(p.suffix + ".part")
-    tmp.write_text(json.dumps(report, indent=2, default=float) + "\n")
-    tmp.replace(p)
 
 
 def plot(path: str | os.PathLike, ev: Evaluation, reference: dict | None = None,

@@ -9,6 +9,8 @@ import json
 import sys
 from pathlib import Path
 
+from t2f.data import SHARED_DIR
+
 
 def _load(d: Path, name: str):
     p = d / name
@@ -39,7 +41,7 @@ def data_section(st) -> list[str]:
 
 def human_section() -> list[str]:
     from t2f.human import load_human
-    root = Path(__file__).resolve().parents[2] / "shared" / "data" / "human"
+    root = SHARED_DIR / "data" / "human"
     if not root.is_dir():
         return []
     out = ["## Human clips on the canonical skeleton", "",

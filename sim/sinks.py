@@ -6,12 +6,12 @@ on Ctrl-C or a crash (the pipeline calls it from a ``finally``), so nothing gene
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from t2f.cli import write_json
 from t2f.dogmotion import save_dog_bvh
 
 PREVIEW_H = 360
@@ -47,8 +47,7 @@ class StatsSink(Sink):
     def close(self, pipe) -> None:
         from t2f.transfer.modes import mode_ranges
         d = {**pipe.stats.summary(), **self.extra, **pipe.reports, "modes": mode_ranges(pipe.stream.modes)}
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.path.write_text(json.dumps(d, indent=2))
+        write_json(self.path, d)
 
 
 class VideoSink(Sink):

@@ -12,23 +12,20 @@ and 4 s on this 2-core CPU.
 """
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from t2f.cli import fail
+from t2f.cli import doc_parser, fail, write_json
+from t2f.data import SHARED_DIR
 
-DEFAULT_HUMAN = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "human" / "sit_chair" / "samp_chair_mo_full.npz"
+DEFAULT_HUMAN = SHARED_DIR / "data" / "human" / "sit_chair" / "samp_chair_mo_full.npz"
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="t2f-bench", description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter,
-                                 epilog="\n\n".join(__doc__.split("\n\n")[1:]))
+    ap = doc_parser("t2f-bench", __doc__)
     ap.add_argument("--json", default=None)
     ap.add_argument("--windows", type=int, default=20)
     ap.add_argument("--steps", type=int, default=25)
@@ -115,8 +112,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"retarget {rt['seconds']:.1f} s of {Path(a.human).name}: {rt['wall_s']:.2f} s wall "
               f"({a.retarget_threads} threads, smoothing + paw pinning)")
     if a.json:
-        Path(a.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(a.json).write_text(json.dumps(res, indent=2))
+        write_json(a.json, res)
     return 0
 
 

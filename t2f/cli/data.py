@@ -14,14 +14,12 @@ poses   re-extract the default standing / sitting start poses from the training 
 """
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from t2f.cli import fail
+from t2f.cli import doc_parser, fail, write_json
 
 
 def dataset_stats(ds) -> dict:
@@ -87,8 +85,7 @@ def cmd_stats(a) -> int:
     if pub["cache_mb"] is not None:
         print(f"cache {pub['cache_file']} ({pub['cache_mb']:.1f} MB), cold build {pub['cold_build_s']:.1f} s")
     if a.json:
-        Path(a.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(a.json).write_text(json.dumps(pub, indent=2))
+        write_json(a.json, pub)
     if a.plot:
         plot_stats(st, Path(a.plot))
     return 0
@@ -197,9 +194,7 @@ def cmd_poses(a) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="t2f-data", description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter,
-                                 epilog="\n\n".join(__doc__.split("\n\n")[1:]))
+    ap = doc_parser("t2f-data", __doc__)
     sub = ap.add_subparsers(dest="cmd", required=True)
     s = sub.add_parser("stats", help="dataset statistics (JSON + histogram PNG)")
     s.add_argument("--data", default=None, help="folder of MANN BVH clips (default ../shared/data/mann)")

@@ -21,15 +21,14 @@ table        the paper's Table 3 with gamma = 1: FID (features of our motion VAE
 """
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from t2f.cli import fail
+from t2f.cli import add_generator_args, doc_parser, fail, write_json
+from t2f.data import SHARED_DIR
 from t2f.evaluation import add_table_parser
 
 
@@ -78,8 +77,7 @@ def cmd_reconstruct(a) -> int:
     print(f"{'overall':22s} {summary['root_error_cm_median']:20.1f} {summary['heading_error_deg_median']:16.1f} "
           f"{fs:12.3f} {gfs:11.3f}   (finite: {summary['all_finite']}; raw model sliding {fs_raw:.3f})")
     if a.json:
-        Path(a.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(a.json).write_text(json.dumps(summary, indent=2))
+        write_json(a.json, summary)
     if a.plot:
         plot_paths(ds, outs, names[:3], Path(a.plot))
     return 0
@@ -111,7 +109,7 @@ def cmd_transfer(a) -> int:
     from t2f.generator import Generator
     from t2f.transfer.report import markdown, transfer_table
     torch.set_num_threads(a.threads)
-    root = Path(a.clips) if a.clips else Path(__file__).resolve().parents[3] / "shared" / "data" / "human"
+    root = Path(a.clips) if a.clips else SHARED_DIR / "data" / "human"
     if not root.is_dir():
         fail("t2f-eval", f"{root}: no such folder of human clips")
     try:
@@ -125,26 +123,20 @@ def cmd_transfer(a) -> int:
         Path(a.markdown).parent.mkdir(parents=True, exist_ok=True)
         Path(a.markdown).write_text(md + "\n")
     if a.json:
-        Path(a.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(a.json).write_text(json.dumps({"rows": rows}, indent=2))
+        write_json(a.json, {"rows": rows})
     return 0
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="t2f-eval", description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter,
-                                 epilog="\n\n".join(__doc__.split("\n\n")[1:]))
+    ap = doc_parser("t2f-eval", __doc__)
     sub = ap.add_subparsers(dest="cmd", required=True)
     s = sub.add_parser("reconstruct", help="condition-following check on validation dog clips")
     s.add_argument("--seconds", type=float, default=10.0)
     s.add_argument("--clips", nargs="*", default=None)
     s.add_argument("--json", default=None)
     s.add_argument("--plot", default=None)
-    s.add_argument("--checkpoints", default=None, help="folder with trajectory.pt and fullbody.pt")
     s.add_argument("--data", default=None)
-    s.add_argument("--steps", type=int, default=25)
-    s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--threads", type=int, default=2)
+    add_generator_args(s)
     s.add_argument("--no-footlock", action="store_true", help="no paw pinning (t2f.footlock)")
     s.add_argument("--no-smooth", action="store_true", help="no temporal smoothing (t2f.smooth)")
     s.set_defaults(fn=cmd_reconstruct)
@@ -153,10 +145,7 @@ def main(argv: list[str] | None = None) -> int:
     s.add_argument("--json", default=None)
     s.add_argument("--markdown", default=None)
     s.add_argument("--plots", default=None, help="folder for one retarget plot per clip")
-    s.add_argument("--checkpoints", default=None)
-    s.add_argument("--steps", type=int, default=25)
-    s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--threads", type=int, default=2)
+    add_generator_args(s)
     s.set_defaults(fn=cmd_transfer)
     add_table_parser(sub)
     a = ap.parse_args(argv)

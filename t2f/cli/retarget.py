@@ -11,18 +11,14 @@ is interrupted, the frames generated so far are written.
 """
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 from pathlib import Path
 
-from t2f.cli import fail
+from t2f.cli import doc_parser, fail, write_json
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="t2f-retarget", description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter,
-                                 epilog="\n\n".join(__doc__.split("\n\n")[1:]))
+    ap = doc_parser("t2f-retarget", __doc__)
     ap.add_argument("human", help="human clip: BVH (Bandai, CMU, iClone) or SAMP-layout npz")
     ap.add_argument("-o", "--output", required=True, help="dog BVH to write")
     ap.add_argument("--mode", default="auto")
@@ -85,8 +81,7 @@ def main(argv: list[str] | None = None) -> int:
           f"foot sliding {m['foot_sliding_m_s']:.3f} m/s (raw model output {m['foot_sliding_raw_m_s']:.3f})")
     print("modes: " + ", ".join(f"{r['mode']} {r['start_s']:.1f}-{r['end_s']:.1f}s" for r in m["modes"]))
     if a.json:
-        Path(a.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(a.json).write_text(json.dumps(m, indent=2))
+        write_json(a.json, m)
     if a.plot:
         plot_retarget(res, human, a.plot, title=Path(a.human).name)
     return 0

@@ -9,16 +9,13 @@ history), DIR/<stage>.history.json and DIR/<stage>_loss.png; checkpoints every
 """
 from __future__ import annotations
 
-import argparse
 import sys
 
-from t2f.cli import fail
+from t2f.cli import doc_parser, fail
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="t2f-train", description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter,
-                                 epilog="\n\n".join(__doc__.split("\n\n")[1:]))
+    ap = doc_parser("t2f-train", __doc__)
     ap.add_argument("--stage", required=True, help="trajectory (stage 1) or fullbody (stage 2)")
     ap.add_argument("--steps", type=int, default=20000, help="optimiser steps (default 20000)")
     ap.add_argument("--batch", type=int, default=64, help="windows per step (default 64)")

@@ -18,7 +18,7 @@ from tqdm import tqdm
 
 from t2f.bvh import read_bvh
 from t2f.convention import CM, FPS, yup_to_zup_points, yup_to_zup_rot
-from t2f.data import clean
+from t2f.data import SHARED_DIR, clean
 from t2f.kinematics import fk_numpy
 from t2f.rotations import matrix_to_6d
 from t2f.skeleton import DOG
@@ -32,7 +32,7 @@ def default_data_dir() -> Path:
     env = os.environ.get("T2F_MANN_DIR")
     if env:
         return Path(env)
-    return Path(__file__).resolve().parents[2].parent / "shared" / "data" / "mann"
+    return SHARED_DIR / "data" / "mann"
 
 
 def cache_dir() -> Path:

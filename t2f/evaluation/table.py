@@ -24,18 +24,17 @@ rewritten after every row, so an interrupted run keeps the rows done.
 """
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from t2f.cli import fail
+from t2f.cli import add_generator_args, doc_parser, fail, write_json
+from t2f.data import SHARED_DIR
 
 PROG = "t2f-eval"
-DEFAULT_CLIPS = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "human"
+DEFAULT_CLIPS = SHARED_DIR / "data" / "human"
 #: the paper's Table 3 (FID, foot sliding m/s), for the side-by-side column
 PAPER = {"gt_validation": (0.6838, 0.055), "ours_reconstruct": (0.9668, 0.059),
          "baseline_retarget": (14.734, 0.626), "ours_retarget": (8.185, 0.076)}
@@ -203,8 +202,7 @@ def cmd_table(a) -> int:
     def save(done: bool = False) -> None:
         meta["ratios"] = ratios(rows)
         if a.json:
-            Path(a.json).parent.mkdir(parents=True, exist_ok=True)
-            Path(a.json).write_text(json.dumps({"rows": rows, **meta, "complete": done}, indent=2))
+            write_json(a.json, {"rows": rows, **meta, "complete": done})
 
     t0 = time.perf_counter()
     try:
@@ -255,20 +253,15 @@ def cmd_table(a) -> int:
 
 
 def add_table_parser(subparsers) -> None:
-    s = subparsers.add_parser("table", help="the paper's Table 3: FID and foot sliding, 4 rows",
-                              description=__doc__.split("\n\n")[0], epilog="\n\n".join(__doc__.split("\n\n")[1:]),
-                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    s = doc_parser("table", __doc__, add_to=subparsers, help="the paper's Table 3: FID and foot sliding, 4 rows")
     s.add_argument("--clips", type=Path, default=DEFAULT_CLIPS, help="folder of human clips (default %(default)s)")
     s.add_argument("--json", default=None, help="rows and per-clip details (rewritten after each row)")
     s.add_argument("--plot", default=None, help="bar plot PNG")
     s.add_argument("--markdown", default=None, help="write the markdown table here too")
-    s.add_argument("--checkpoints", default=None, help="folder with trajectory.pt and fullbody.pt")
     s.add_argument("--vae", default=None, help="motion VAE checkpoint (default t2f/checkpoints/motion_vae.pt)")
     s.add_argument("--data", default=None, help="MANN BVH folder")
     s.add_argument("--max-clips", type=int, default=None, help="at most N clips per row")
     s.add_argument("--seconds", type=float, default=None, help="at most S seconds per clip (default: whole clips)")
     s.add_argument("--stride", type=int, default=8, help="frames between FID windows (default 8)")
-    s.add_argument("--steps", type=int, default=25, help="DDIM steps (default 25)")
-    s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--threads", type=int, default=2)
+    add_generator_args(s)
     s.set_defaults(fn=cmd_table)

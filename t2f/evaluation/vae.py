@@ -19,7 +19,6 @@ plain dict (``model``, ``config``, ``normalizer``, ``val``, ``step``, ``seed``) 
 """
 from __future__ import annotations
 
-import argparse
 import pickle
 import sys
 import time
@@ -30,6 +29,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from t2f.cli import doc_parser
 from t2f.features import N_JOINTS, JOINT_CH, WINDOW, Normalizer
 
 #: the motion channels of the full feature vector (contacts dropped)
@@ -196,9 +196,7 @@ def train(out: Path, tcfg: TrainConfig, vcfg: VAEConfig, data_dir: str | None = 
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="t2f.evaluation.vae", description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter,
-                                 epilog="\n\n".join(__doc__.split("\n\n")[1:]))
+    ap = doc_parser("t2f.evaluation.vae", __doc__)
     d = TrainConfig()
     ap.add_argument("--out", default=str(DEFAULT_PATH), help="checkpoint to write")
     ap.add_argument("--steps", type=int, default=d.steps)

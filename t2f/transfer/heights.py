@@ -34,7 +34,6 @@ def jump_arc(feats: HumanFeatures, s: int, hm: list, jumping: np.ndarray,
     per run of jump frames, at the highest rise seen; none unless the human rose at least
     JUMP_ARC_HUMAN_RISE_M.  ``was_jump(i)``: whether feature frame i (before s) was a jump."""
     arc = np.zeros(WINDOW)
-    rise = np.maximum(feats.pelvis_z - feats.standing_pelvis_z, feats.foot_lift())
     k = 0
     while k < WINDOW:
         if not jumping[k]:
@@ -46,7 +45,8 @@ def jump_arc(feats: HumanFeatures, s: int, hm: list, jumping: np.ndarray,
         a = s + k          # take-off: the jump's first frame, generated or not
         while a > 0 and was_jump(a - 1):
             a -= 1
-        seen = rise[a:s + b]          # what is known of this jump so far
+        # what is known of this jump so far: the human's rise (pelvis or both feet)
+        seen = np.maximum(feats.pelvis_z[a:s + b] - feats.standing_pelvis_z, feats.foot_lift()[a:s + b])
         if seen.max() < JUMP_ARC_HUMAN_RISE_M:    # e.g. --mode jump while the human walks
             k = b
             continue

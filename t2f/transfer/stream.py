@@ -83,7 +83,6 @@ class TransferStream:
         self.auto = AutoMode(fps=FPS)
         self.path: list[np.ndarray] = []             # dog target xy per frame
         self.dheading: float | None = None           # dog heading - human heading
-        self.h0: np.ndarray | None = None
         self.dog0_xy = self.ro.context().positions[-1, DOG.root, :2].copy()
         self.dog0_heading = float(root_heading(self.ro.context().rotations[-1, DOG.root]))
         self.offset = head_offset()
@@ -181,9 +180,7 @@ class TransferStream:
                                  sig["speed"][i - o])
             if self.whole is not None:
                 m = self.whole
-            for a, b, rm in self.ranges:
-                if a * FPS <= i < b * FPS:
-                    m = rm
+            m = self._range_mode(i) or m
             if self.h[i] is None:
                 m = self.modes[-1] if self.modes else "walk"
             self.modes.append(m)
@@ -191,18 +188,19 @@ class TransferStream:
                 # a jump is recognised some frames after take-off: frames since then that are
                 # not generated yet jump too, so the dog leaves the floor with the human
                 for j in range(max(self.auto.took_off, self.ro.n_frames), i):
-                    if self.modes[j].split("+")[0] in ("walk", "run") and not self._in_range(j):
+                    if self.modes[j].split("+")[0] in ("walk", "run") and self._range_mode(j) is None:
                         self.modes[j] = "jump" + self.modes[j][len(self.modes[j].split("+")[0]):]
                 self.auto.took_off = None
 
-    def _in_range(self, i: int) -> bool:
-        return any(a * FPS <= i < b * FPS for a, b, _ in self.ranges)
+    def _range_mode(self, i: int) -> str | None:
+        """The mode the user gave for frame i (--mode START:END=MODE; the last range wins)."""
+        hit = [rm for a, b, rm in self.ranges if a * FPS <= i < b * FPS]
+        return hit[-1] if hit else None
 
     def _update_path(self, feats, upto: int) -> None:
         o = self._o
         if self.dheading is None:
             self.dheading = self.dog0_heading - float(feats.heading[self._first - o])
-            self.h0 = feats.root_xy[self._first - o]
         r = yaw_matrix(self.dheading)[:2, :2]
         for i in range(len(self.path), upto):
             if not self.path:
