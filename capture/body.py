@@ -38,13 +38,6 @@ LEG_POINTS = tuple(LM[n] for n in ("left_knee", "right_knee", "left_ankle", "rig
 ANKLE_HEIGHT_M = 0.07                        # ankle joint above the sole, standing
 
 
-def _facing(body: np.ndarray) -> float:
-    """Facing yaw (rad) of a gravity-frame body from its hip and shoulder lines."""
-    lr = (body[LM["left_hip"]] - body[LM["right_hip"]]) + (body[LM["left_shoulder"]] - body[LM["right_shoulder"]])
-    f = np.cross(lr, np.array([0.0, 0.0, 1.0]))
-    return math.atan2(float(f[1]), float(f[0]))
-
-
 def _mix(names: tuple[str, ...], p: np.ndarray) -> np.ndarray:
     return p[[LM[n] for n in names]].mean(axis=0)
 
@@ -100,3 +93,12 @@ def fit_translation(world_m: np.ndarray, image_px: np.ndarray, weights: np.ndarr
     ww = np.concatenate([w, w])
     t, *_ = np.linalg.lstsq(a * ww[:, None], b * ww, rcond=None)
     return t
+
+
+def body_yaw(positions: np.ndarray) -> np.ndarray:
+    """Body heading (rad, same convention as head yaw) from the shoulder and hip lines."""
+    across = (positions[..., HJ["l_shoulder"], :] - positions[..., HJ["r_shoulder"], :]
+              + positions[..., HJ["l_hip"], :] - positions[..., HJ["r_hip"], :])
+    # forward = (left - right) x up: facing +Y, the left side is at -X
+    fwd = np.stack([across[..., 1], -across[..., 0]], axis=-1)
+    return np.arctan2(-fwd[..., 0], fwd[..., 1])

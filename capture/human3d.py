@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from capture.body import (ANKLE_HEIGHT_M, FIT_POINTS, FOOT_POINTS, HJ, HUMAN_JOINTS, LEG_POINTS,  # noqa: F401
-                          SURFACE_TO_JOINT_M, TORSO_POINTS, _facing, _mix, camera_to_world, fit_translation,
+                          SURFACE_TO_JOINT_M, TORSO_POINTS, _mix, body_yaw, camera_to_world, fit_translation,
                           standing_pitch, to_canonical)      # (HUMAN_JOINTS, HJ, ... re-exported)
 from capture.pose.filters import OneEuroFilter
 from capture.types import DEFAULT_FOV_DEG, LM, CaptureResult, Intrinsics
@@ -136,7 +136,7 @@ class HumanTracker:
         his legs below the image sat the dog down).  Then the legs of the last frame that
         showed a foot are kept (turned with the body), or straight standing legs before any."""
         legs = list(LEG_POINTS)
-        yaw = _facing(body)
+        yaw = float(body_yaw(to_canonical(body)))
         if self._feet_seen:
             self._last_legs = (yaw, body[legs].copy())
             return body
@@ -146,7 +146,7 @@ class HumanTracker:
             c, s_ = math.cos(yaw - y0), math.sin(yaw - y0)
             body[legs] = lg @ np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]]).T
             return body
-        fwd = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+        fwd = np.array([-math.sin(yaw), math.cos(yaw), 0.0])      # body_yaw: 0 faces +Y
         down = np.array([0.0, 0.0, -1.0])
         for side in ("left", "right"):
             hip, knee, ankle = (LM[f"{side}_{j}"] for j in ("hip", "knee", "ankle"))
@@ -253,12 +253,3 @@ def head_yaw_pitch(positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     (rad, + = looking up) from the nose and ears.  positions (..., 19, 3)."""
     d = head_direction(positions)
     return np.arctan2(-d[..., 0], d[..., 1]), np.arcsin(np.clip(d[..., 2], -1.0, 1.0))
-
-
-def body_yaw(positions: np.ndarray) -> np.ndarray:
-    """Body heading (rad, same convention as head yaw) from the shoulder and hip lines."""
-    across = (positions[..., HJ["l_shoulder"], :] - positions[..., HJ["r_shoulder"], :]
-              + positions[..., HJ["l_hip"], :] - positions[..., HJ["r_hip"], :])
-    # forward = (left - right) x up: facing +Y, the left side is at -X
-    fwd = np.stack([across[..., 1], -across[..., 0]], axis=-1)
-    return np.arctan2(-fwd[..., 0], fwd[..., 1])

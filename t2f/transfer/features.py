@@ -38,6 +38,12 @@ class HumanFeatures:
         dog's paw ~0.6 m higher for a 0.75 m deck)."""
         return self.hand_z - self.foot_z.min(axis=1, keepdims=True)
 
+    def jump_rise(self, sl: slice = slice(None)) -> np.ndarray:
+        """The body's rise above standing over frames ``sl`` (m): the pelvis's, or the lower
+        foot's clearance when that is more (a tucked jump lifts the feet more than the
+        pelvis)."""
+        return np.maximum(self.pelvis_z[sl] - self.standing_pelvis_z, self.foot_lift()[sl])
+
     def foot_lift(self) -> np.ndarray:
         """(T,) height of the lower foot above the clip's floor level (its 5th percentile), m:
         both feet off the floor by this much.  Computed once (treat the result as read-only)."""

@@ -45,8 +45,7 @@ def jump_arc(feats: HumanFeatures, s: int, hm: list, jumping: np.ndarray,
         a = s + k          # take-off: the jump's first frame, generated or not
         while a > 0 and was_jump(a - 1):
             a -= 1
-        # what is known of this jump so far: the human's rise (pelvis or both feet)
-        seen = np.maximum(feats.pelvis_z[a:s + b] - feats.standing_pelvis_z, feats.foot_lift()[a:s + b])
+        seen = feats.jump_rise(slice(a, s + b))        # what is known of this jump so far
         if seen.max() < JUMP_ARC_HUMAN_RISE_M:    # e.g. --mode jump while the human walks
             k = b
             continue
@@ -72,11 +71,8 @@ def inpaint_targets(feats: HumanFeatures, presets: list[Preset], s: int, ctx_roo
     if act.any():
         m_h = feats.standing_pelvis_z
         zh = feats.pelvis_z[sl].copy()
-        # in a jump the body leaves the floor by at least the lower foot's clearance (a
-        # tucked jump lifts the feet more than the pelvis)
-        lift = feats.foot_lift()[sl]
         jumping = np.array([p.propagate_jump for p in presets])
-        zh[jumping] = m_h + np.maximum(zh[jumping] - m_h, lift[jumping])
+        zh[jumping] = m_h + feats.jump_rise(sl)[jumping]      # in a jump: pelvis or feet
         z = np.array([h.dog_height(v, m_h) if h is not None else 0.0 for h, v in zip(hm, zh)])
         if jumping.any():
             z[jumping] = np.maximum(z[jumping], M_Q_WALK + jump_arc(feats, s, hm, jumping, was_jump)[jumping])
