@@ -40,8 +40,8 @@ demo-data: install
 
 bench: install
 	$(BIN)/t2f-bench --json $(OUT)/bench_generator.json
-	$(BIN)/python -m sim.bench_live --pose-runtime cv2 --json $(OUT)/bench_live.json
-	$(BIN)/python -m sim.bench_live --pose-runtime litert --json $(OUT)/bench_live_litert.json
+	$(BIN)/python -m sim.live.bench --pose-runtime cv2 --json $(OUT)/bench_live.json
+	$(BIN)/python -m sim.live.bench --pose-runtime litert --json $(OUT)/bench_live_litert.json
 
 clean:
 	rm -rf $(VENV) $(OUT)
@@ -59,10 +59,10 @@ report: install
 	  $(OUT)/retarget/retarget_samp_chair_mo_full.png docs/img/
 	$(BIN)/t2f-eval table --json $(R)/table3.json --markdown $(R)/table3.md --plot docs/img/table3.png
 	$(BIN)/t2f-bench --json $(R)/bench_generator.json
-	$(BIN)/python -m sim.bench_live --pose-runtime cv2 --json $(R)/bench_live.json
-	$(BIN)/python -m sim.bench_live --pose-runtime litert --json $(R)/bench_live_litert.json
+	$(BIN)/python -m sim.live.bench --pose-runtime cv2 --json $(R)/bench_live.json
+	$(BIN)/python -m sim.live.bench --pose-runtime litert --json $(R)/bench_live_litert.json
 	for v in gvhmr_tennis fall_sit musepose_dance; do \
 	  $(BIN)/t2f-live --quiet --source $(SHARED)/data/video/$$v.mp4 --bvh $(OUT)/live_$$v.bvh \
 	    --video $(OUT)/live_$$v.mp4 --json $(R)/live_$$v.json || exit 1; done
 	$(BIN)/python -c "import cv2; c = cv2.VideoCapture('$(OUT)/live_gvhmr_tennis.mp4'); c.set(1, 140); ok, f = c.read(); cv2.imwrite('docs/img/live_preview.png', f); c = cv2.VideoCapture('$(OUT)/live_fall_sit.mp4'); c.set(1, int(c.get(7) * 0.62)); ok, f = c.read(); cv2.imwrite('docs/img/live_preview_sofa.png', f)"
-	$(BIN)/python -m sim.results --dir $(R) -o docs/RESULTS.md
+	$(BIN)/t2f-eval results --dir $(R) -o docs/RESULTS.md

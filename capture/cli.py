@@ -24,6 +24,7 @@ from pathlib import Path
 
 import cv2
 
+from capture.cliutil import doc_parser
 from capture.draw import draw_pose
 from capture.human3d import Human3DConfig, HumanTracker, track_human
 from capture.pose.blazepose import BlazePoseConfig, BlazePoseEstimator
@@ -34,15 +35,13 @@ from capture.session import SessionError
 from capture.sources import SessionSource, SourceError, open_source
 from capture.types import DEFAULT_FOV_DEG, Intrinsics, IntrinsicsError
 
-__all__ = ["main", "run", "run_capture", "CaptureStep"]   # run_capture / CaptureStep: for sim.live
+__all__ = ["main", "run", "run_capture", "CaptureStep"]
 
 PROG = "capture"
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog=f"python -m {PROG}.cli", description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter,
-                                 epilog="\n\n".join(__doc__.split("\n\n")[2:]))
+    ap = doc_parser(f"python -m {PROG}.cli", __doc__)
     ap.add_argument("source", help="video file, 'oak' / 'oak:DEVICE_ID', or a session .jsonl")
     ap.add_argument("--record", metavar="FILE", help="write every frame's capture result to this session file")
     ap.add_argument("--json", metavar="STATS", help="write a stats summary (JSON)")

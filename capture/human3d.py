@@ -23,11 +23,25 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from capture.body import (ANKLE_HEIGHT_M, FIT_POINTS, FOOT_POINTS, HJ, HUMAN_JOINTS, LEG_POINTS,  # noqa: F401
-                          SURFACE_TO_JOINT_M, TORSO_POINTS, _mix, body_yaw, camera_to_world, fit_translation,
-                          standing_pitch, to_canonical)      # (HUMAN_JOINTS, HJ, ... re-exported)
+from capture.body import (  # noqa: F401
+    ANKLE_HEIGHT_M,
+    FIT_POINTS,
+    FOOT_POINTS,
+    HJ,
+    HUMAN_JOINTS,
+    LEG_POINTS,
+    SURFACE_TO_JOINT_M,
+    TORSO_POINTS,
+    _mix,
+    body_yaw,
+    camera_to_world,
+    fit_translation,
+    standing_pitch,  # (HUMAN_JOINTS, HJ, ... re-exported)
+    to_canonical,
+)
 from capture.pose.filters import OneEuroFilter
 from capture.types import DEFAULT_FOV_DEG, LM, CaptureResult, Intrinsics
+
 
 @dataclass
 class Human3DConfig:
@@ -205,8 +219,8 @@ class HumanTrack:
     camera_pitch_rad: float
     floor_z_camera_m: float      # the last floor height relative to the camera (negative: below it)
 
-    def resample(self, fps: float = 60.0) -> HumanTrack:
-        """Linear interpolation onto a regular grid at `fps` (the kit runs at 60 fps); a grid
+    def resample(self, fps: float) -> HumanTrack:
+        """Linear interpolation onto a regular grid at `fps` (the kit's rate is t2f.convention.FPS); a grid
         time counts as present when both neighbouring frames are."""
         if len(self.t_s) < 2:
             return self

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from capture.cliutil import save_figure
 from capture.human3d import HJ, HumanTrack
 
 
@@ -96,6 +97,4 @@ def plot_track(track: HumanTrack, path: str | Path, title: str = "") -> None:
     ax.set_ylim(bottom=0)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="lower left", ncol=5)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    save_figure(fig, path)

@@ -1,4 +1,5 @@
-"""The capture loop: frames from a source -> pose -> CaptureResult, optionally recorded."""
+"""The capture loop: frames from a source -> pose -> CaptureResult (optionally recorded) -> the
+3D human (HumanSample), where the trip from a frame to a 3D human ends."""
 from __future__ import annotations
 
 import time
@@ -8,12 +9,12 @@ from pathlib import Path
 
 import numpy as np
 
-from capture.human3d import Human3DConfig, HumanTrack, track_human
+from capture.human3d import Human3DConfig, HumanTrack, HumanTracker, track_human
 from capture.pose.base import PoseEstimator
 from capture.session import SessionRecorder
 from capture.sources.base import FrameSource
 from capture.sources.video import VideoFileSource
-from capture.types import DEFAULT_FOV_DEG, CaptureResult, Frame, Intrinsics
+from capture.types import DEFAULT_FOV_DEG, CaptureResult, Frame, HumanSample, Intrinsics
 
 DEPTH_WINDOW_PX = 2          # depth at a landmark: median of valid pixels within +-2 px
 
@@ -103,6 +104,29 @@ def run_capture(source: FrameSource, estimator: PoseEstimator | None = None, rec
         if recorder is not None:
             recorder.close()
         source.close()
+
+
+def human_samples(source: FrameSource, estimator: PoseEstimator | None = None, record: str | Path | None = None,
+                  fov_deg: float = DEFAULT_FOV_DEG, preview_h: int | None = None) -> Iterator[HumanSample]:
+    """Each frame of ``source`` as a HumanSample: pose (``run_capture``), then the tracked 3D
+    human (``capture.human3d.HumanTracker``).  ``preview_h``: also a preview image of that many
+    pixels high with the landmarks drawn (None: no image, and no time spent drawing one)."""
+    tracker = HumanTracker()
+    for step in run_capture(source, estimator, record=record, fov_deg=fov_deg):
+        hf = tracker.update(step.result)
+        pos = hf.positions if hf.present and np.all(np.isfinite(hf.positions)) else None
+        yield HumanSample(step.result.t_s, pos, _preview(step, preview_h), step.pose_ms)
+
+
+def _preview(step: CaptureStep, height: int | None) -> np.ndarray | None:
+    if height is None:
+        return None
+    import cv2
+
+    from capture.draw import draw_pose
+    w, h = step.result.image_size
+    base = step.frame.image if step.frame.image is not None else np.full((h, w, 3), 40, np.uint8)
+    return cv2.resize(draw_pose(base, step.result.pose), (int(round(w * height / h)), height))
 
 
 def video_to_human(path: str | Path, estimator: PoseEstimator | None = None, intrinsics: Intrinsics | None = None,

@@ -167,3 +167,15 @@ class Frame:
     def __post_init__(self) -> None:
         if self.image_size is None and self.image is not None:
             self.image_size = (int(self.image.shape[1]), int(self.image.shape[0]))
+
+
+@dataclass
+class HumanSample:
+    """One instant of the source turned into a 3D human: what the rest of the kit is made from.
+
+    ``t_s`` is the source's own clock (a file's timestamps, a camera's capture time), never a
+    frame count, so a consumer pairs it with anything else of the same instant."""
+    t_s: float
+    positions: np.ndarray | None    # (19, 3) metres, Z up, floor at 0; None: nobody in view
+    image: np.ndarray | None        # preview image (BGR, landmarks drawn), or None when not asked
+    pose_ms: float                  # time the pose estimator took (0 for a replayed frame)

@@ -148,13 +148,17 @@ class ServoBus(ABC):
         return self
 
     def close(self) -> None:
+        self._drop_serial()
+        self._opened = False
+
+    def _drop_serial(self) -> None:
+        """Close the port quietly: it is being given up, so an error on the way out is moot."""
         if self._serial is not None:
             try:
                 self._serial.close()
             except PORT_ERRORS:
                 pass
         self._serial = None
-        self._opened = False
 
     def __enter__(self) -> "ServoBus":
         return self.open()
@@ -290,12 +294,7 @@ class ServoBus(ABC):
     def _port_down(self, err: Exception) -> None:
         self.stats.port_errors += 1
         self.stats.last_error = f"{type(err).__name__}: {err}"
-        if self._serial is not None:
-            try:
-                self._serial.close()
-            except PORT_ERRORS:
-                pass
-        self._serial = None
+        self._drop_serial()
         self._retry_t = self.clock() + self.rig.reconnect_s
 
     def _reconnect(self, now: float) -> bool:

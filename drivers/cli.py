@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from capture.cliutil import doc_parser
 from drivers.bus import BusError
 from drivers.buses import BUSES, make_bus
 from drivers.mapping import SERVO_NAMES, DogMotionAngles, neutral_from_motion
@@ -44,9 +45,7 @@ PROG = "t2f-rig"
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0],
-                                epilog=__doc__.split("\n\n", 1)[1],
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = doc_parser(PROG, __doc__)
     sub = p.add_subparsers(dest="verb", required=True, metavar="VERB")
     pl = sub.add_parser("play", help="stream a dog BVH to the rig")
     pl.add_argument("bvh", type=Path, help="MANN-skeleton dog BVH (cm, Y up, any fps)")

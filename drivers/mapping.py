@@ -34,6 +34,7 @@ from typing import Protocol
 
 import numpy as np
 
+from t2f.convention import FPS
 from t2f.dogmotion import DogMotion
 from t2f.skeleton import DOG, PAW_NAMES
 
@@ -145,7 +146,7 @@ class DogMotionAngles:
 class ArrayAngles:
     """A plain (F, 12) array of servo angles in radians relative to neutral."""
     angles: np.ndarray
-    fps: float = 60.0
+    fps: float = FPS
 
     def __post_init__(self) -> None:
         self.angles = np.asarray(self.angles, dtype=np.float64)

@@ -9,6 +9,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from capture.cliutil import save_figure  # noqa: E402
 from drivers.mapping import LEG_CHAINS, NEUTRAL_DEG, SERVO_NAMES  # noqa: E402
 from t2f.dogmotion import dog_fk  # noqa: E402
 from t2f.skeleton import DOG  # noqa: E402
@@ -95,8 +96,7 @@ def plot_convention(path: str | os.PathLike) -> None:
                     for k, (n, d) in enumerate(zip(SERVO_NAMES, NEUTRAL_DEG)))
     fig.text(0.01, 0.005, "angles sent to servos are relative to this neutral pose (0 = standing). "
              "neutral geometric angles:\n" + txt, fontsize=6.5, color="0.3")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, dpi=110, tight=False)
 
 
 def plot_stream(path: str | os.PathLike, times_s: np.ndarray, angles_rad: np.ndarray,
@@ -114,6 +114,4 @@ def plot_stream(path: str | os.PathLike, times_s: np.ndarray, angles_rad: np.nda
     axes[0].legend(fontsize=7, ncol=3, loc="upper right")
     axes[0].set_title("servo angles: wanted (thin) and sent after clamp + slew limit (thick)")
     axes[-1].set_xlabel("time (s)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    save_figure(fig, path, dpi=100)

@@ -23,7 +23,7 @@ READING = """## Reading this
 
 - "ours" on real MANN motion should be ok or warn; a warn on the fastest trot / highest jump only
   says that window is at the edge of the real distribution (the reference is 169 real 5 s
-  windows, `sim/mann_reference.json`, built by `python -m sim.reference`).
+  windows, `sim/mann_reference.json`, built by `python -m sim.reference_build`).
 - The lie window fails on paw error and mean penetration: the MANN dog lies flatter (Hips 6 cm
   above the floor) than the MuJoCo dog's collision body allows (torso ellipsoid 11 cm half
   height), so the floor keeps the body ~2 cm higher than the targets. A real limit of mapping

@@ -25,6 +25,8 @@ from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+from capture.cliutil import doc_parser  # noqa: E402
+
 PROG = "t2f-sim"
 
 
@@ -34,8 +36,7 @@ def threading_main() -> bool:
 
 
 def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog=PROG, description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = doc_parser(PROG, __doc__)
     ap.add_argument("bvh", type=Path, help="MANN-skeleton dog BVH")
     ap.add_argument("--video", type=Path, help="write an mp4 preview (offscreen rendering)")
     ap.add_argument("--viewer", action="store_true", help="play in the MuJoCo viewer")
@@ -97,7 +98,7 @@ def run(args) -> dict | None:
     if args.report or args.plot or not (args.video or args.viewer):
         from sim.reference import load_reference
         from sim.report import compare, evaluate, plot
-        from t2f.cli import write_json
+        from capture.cliutil import write_json
         ref = load_reference()
         ev = evaluate(motion, dog, config, rollout=not args.no_rollout, retargeted=rt)
         result = compare(ev.numbers, ref)

@@ -10,11 +10,12 @@ from pathlib import Path
 
 import numpy as np
 
+from t2f.convention import FPS
 from t2f.dogmotion import DogMotion, load_dog_bvh
 from t2f.skeleton import DOG
 
-WINDOW_FRAMES = 300                 # 5 s at 60 fps
-HOP_FRAMES = 60
+WINDOW_FRAMES = int(5 * FPS)        # 5 s
+HOP_FRAMES = int(FPS)               # 1 s
 #: a window whose four paws are all this high for most of it is on a platform, not the floor
 _AIR_M, _ELEVATED_FRACTION = 0.08, 0.4
 

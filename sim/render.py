@@ -17,8 +17,9 @@ import cv2
 import mujoco
 import numpy as np
 
-from sim import has_display
+from capture.cliutil import has_display
 from sim.model import DogModel, load_dog
+from t2f.convention import FPS
 
 OFFSCREEN_HELP = ("offscreen rendering needs EGL (apt-get install -y libegl1 libegl-mesa0 "
                   "libgl1-mesa-dri) or OSMesa (apt-get install -y libosmesa6, then run with "
@@ -200,7 +201,7 @@ class Mp4Writer:
         self.close()
 
 
-def write_video(path: str | os.PathLike, qpos: np.ndarray, fps: float = 60.0,
+def write_video(path: str | os.PathLike, qpos: np.ndarray, fps: float = FPS,
                 dog: DogModel | None = None, width: int = 640, height: int = 480,
                 markers: np.ndarray | None = None,
                 progress: Callable[[Iterable], Iterable] = iter,

@@ -9,15 +9,16 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Callable, Iterable
 
 import numpy as np
 
+from capture.cliutil import save_figure
 from sim import checks
 from sim.model import DogModel, load_dog
 from sim.retarget import RetargetConfig, Retargeted, retarget
 from sim.rollout import RolloutConfig, pd_rollout
+from t2f.convention import FPS
 from t2f.dogmotion import DogMotion
 
 
@@ -60,7 +61,7 @@ METRIC_NAMES = tuple(m.name for m in METRICS)
 class Evaluation:
     numbers: dict
     series: dict = field(default_factory=dict)     # name -> (F,) or (F, 4) arrays
-    fps: float = 60.0
+    fps: float = FPS
 
 
 def evaluate(motion: DogMotion, dog: DogModel | None = None,
@@ -186,7 +187,4 @@ def plot(path: str | os.PathLike, ev: Evaluation, reference: dict | None = None,
         ax[4].legend(fontsize=7, loc="upper right")
     ax[-1].set_xlabel("time (s)")
     fig.suptitle(title or "MuJoCo dog plausibility", fontsize=10)
-    fig.tight_layout()
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
+    save_figure(fig, path, dpi=80)

@@ -22,6 +22,7 @@ from mink.lie import SE3
 
 from sim.floor import FloorLimit, floor_penetration
 from sim.model import DogModel, load_dog
+from t2f.convention import FPS
 from t2f.dogmotion import DogMotion
 from t2f.skeleton import DOG
 
@@ -252,7 +253,7 @@ class Retargeted:
     paw_keypoints: np.ndarray      # (4,) indices into the keypoints, DOG.paws order
     paw_floor_m: np.ndarray        # (4,) paw target height meaning "on the floor"
     config: RetargetConfig = field(default_factory=RetargetConfig)
-    frame_rate: float = 60.0       # of the motion
+    frame_rate: float = FPS       # of the motion
 
     @property
     def paw_error_m(self) -> np.ndarray:

@@ -12,12 +12,13 @@ import time
 import mujoco
 import numpy as np
 
-from sim import has_display
+from capture.cliutil import has_display
 from sim.model import DogModel, load_dog
 from sim.render import RenderUnavailableError
+from t2f.convention import FPS
 
 
-def play(qpos: np.ndarray, fps: float = 60.0, dog: DogModel | None = None,
+def play(qpos: np.ndarray, fps: float = FPS, dog: DogModel | None = None,
          loop: bool = True) -> None:
     """Play a (F, nq) trajectory until the viewer window is closed (looping by default)."""
     if not has_display():

@@ -11,6 +11,8 @@ from typing import Callable, Protocol
 import torch
 
 Denoiser = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+#: guidance hook: (x0_hat, fraction of steps done) -> corrected x0_hat (see t2f.physics)
+Guide = Callable[[torch.Tensor, float], torch.Tensor]
 
 
 class InpaintTarget(Protocol):
@@ -62,7 +64,7 @@ class DiffusionSchedule:
 
     def sample(self, denoise: Denoiser, shape: tuple[int, ...], n_steps: int = 25,
                generator: torch.Generator | None = None, inpaint: InpaintTarget | None = None,
-               tau: float = 0.8) -> torch.Tensor:
+               tau: float = 0.8, guide: Guide | None = None) -> torch.Tensor:
         """DDIM sampling; returns x0.
 
         Inpainting (the paper's equation): while the step index is in the first ``tau``
@@ -70,7 +72,11 @@ class DiffusionSchedule:
         sqrt(ab_t) z + sqrt(1 - ab_t) eps with fresh noise eps; afterwards they are left to the
         model (equivalently sqrt(ab_t) x0_hat|z + sqrt(1 - ab_t) eps, which DDIM already does).
         ``inpaint`` receives the fraction of steps done, so a target may carry its own tau;
-        ``tau`` here is the default cut-off applied on top (1.0 leaves it to the targets)."""
+        ``tau`` here is the default cut-off applied on top (1.0 leaves it to the targets).
+
+        ``guide`` (x0-space guidance) corrects each x0 estimate before the DDIM step; the
+        noise direction stays the network's (eps from its own x0), so the whole correction is
+        carried into x_{t-1} and, at the last step, into the output.  None: the plain sampler."""
         x = torch.randn(shape, generator=generator)
         ts = self.ddim_timesteps(n_steps)
         x0_hat = None
@@ -82,7 +88,15 @@ class DiffusionSchedule:
             tt = torch.full((shape[0],), t, dtype=torch.long)
             x0_hat = denoise(x, tt)
             t_prev = ts[i + 1] if i + 1 < len(ts) else -1
-            x = self.step(x0_hat, t, t_prev, x)
+            if guide is None:
+                x = self.step(x0_hat, t, t_prev, x)
+                continue
+            guided = guide(x0_hat, done)
+            ab_t = float(self.alpha_bar[t])
+            ab_p = float(self.alpha_bar[t_prev]) if t_prev >= 0 else 1.0
+            eps = (x - math.sqrt(ab_t) * x0_hat) / math.sqrt(1.0 - ab_t)
+            x0_hat = guided
+            x = math.sqrt(ab_p) * guided + math.sqrt(1.0 - ab_p) * eps
         return x
 
 

@@ -13,11 +13,13 @@ from typing import Callable
 import numpy as np
 import torch
 
+from t2f.convention import FPS
 from t2f.diffusion import DiffusionSchedule
 from t2f.dogmotion import DogMotion
-from t2f.features import (CONTACT_SLICE, CONTEXT, FULL_CH, N_JOINTS, STAGE1_CH, WINDOW,
-                          Normalizer, from_window, pack, to_window, unpack, window_frame)
+from t2f.features import (CONTACT_SLICE, CONTEXT, FULL_CH, N_JOINTS, STAGE1_CH, WINDOW, Normalizer,
+                          from_window, pack, to_window, unpack, window_frame)
 from t2f.kinematics import fk_torch, global_to_local_rot
+from t2f.physics import PhysicsConfig, PhysicsGuide, RootReachGuide, flight_allowed, float_fraction, key_points
 from t2f.rotations import yaw_matrix
 from t2f.skeleton import DOG
 from t2f.stages import FullBodyStage, TrajectoryStage
@@ -32,9 +34,12 @@ class WindowRequest:
 
     context_pos (2, J, 3) / context_rot (2, J, 3, 3): the last 2 frames of the motion so far
     (world).  target_xy (2,) world root position and target_heading (rad) at the window's last
-    frame.  head_rot (32, 3, 3) world head orientations per frame.  inpaint: list of
-    callables (stage_name, x0_hat_window_frame_denormalised | None, frame) -> (values, mask)
-    in the window frame, see t2f.transfer."""
+    frame.  head_rot (32, 3, 3) world head orientations per frame.  inpaint: targets, each
+    with ``.stage`` ("trajectory" or "fullbody"), an optional ``.tau`` (the fraction of the
+    steps it is imposed for; default the generator's) and ``target(x0_hat) -> (values, mask)``:
+    given the current x0 estimate of that stage, denormalised, in the window frame (None
+    before the first step), the values to impose and a 0/1 mask, both (1, 32, stage channels)
+    in the same frame and units (see t2f.transfer.targets)."""
     context_pos: np.ndarray
     context_rot: np.ndarray
     context_contacts: np.ndarray | None = None
@@ -64,23 +69,32 @@ def _load_model(path: Path) -> tuple[TemporalUNet, Normalizer, dict]:
 
 class Generator:
     def __init__(self, trajectory_ckpt: str | Path | None = None, fullbody_ckpt: str | Path | None = None,
-                 steps: int = 25, tau: float = 0.8):
+                 steps: int = 25, tau: float = 0.8, physics: PhysicsConfig | bool | None = True):
+        """``physics``: guidance of stage 2 by t2f.physics (True: the default PhysicsConfig);
+        False or None: the paper's plain sampler."""
         t1 = Path(trajectory_ckpt) if trajectory_ckpt else CHECKPOINT_DIR / "trajectory.pt"
         t2 = Path(fullbody_ckpt) if fullbody_ckpt else CHECKPOINT_DIR / "fullbody.pt"
-        self.m1, n1, self.ck1 = _load_model(t1)
-        self.m2, n2, self.ck2 = _load_model(t2)
+        self.trajectory_net, n1, self.trajectory_ckpt = _load_model(t1)
+        self.fullbody_net, n2, self.fullbody_ckpt = _load_model(t2)
         self.norm = n2
-        self.s1, self.s2 = TrajectoryStage(n1), FullBodyStage(n2)
+        self.trajectory_stage, self.fullbody_stage = TrajectoryStage(n1), FullBodyStage(n2)
         self.sched = DiffusionSchedule(1000)
         self.steps, self.tau = steps, tau
         self.offsets = torch.tensor(DOG.offsets, dtype=torch.float32)
         self.retries = 0        # stage-1 resamples taken for WindowRequest.min_root_z so far
+        if physics is True:
+            physics = PhysicsConfig()
+        if physics is not None and physics is not False and not isinstance(physics, PhysicsConfig):
+            raise TypeError(f"physics must be a PhysicsConfig, True, False or None; got {physics!r}")
+        self.physics: PhysicsConfig | None = physics or None
+        self.physics_resamples = 0   # stage-2 resamples taken for PhysicsConfig.resample_float_frac
 
     @classmethod
-    def from_dir(cls, folder: str | Path | None = None, steps: int = 25, tau: float = 0.8) -> "Generator":
+    def from_dir(cls, folder: str | Path | None = None, steps: int = 25, tau: float = 0.8,
+                 physics: PhysicsConfig | bool | None = True) -> "Generator":
         """Both stages from ``folder``/trajectory.pt and fullbody.pt (default: the shipped ones)."""
         d = Path(folder) if folder else CHECKPOINT_DIR
-        return cls(d / "trajectory.pt", d / "fullbody.pt", steps=steps, tau=tau)
+        return cls(d / "trajectory.pt", d / "fullbody.pt", steps=steps, tau=tau, physics=physics)
 
     # ------------------------------------------------------------------------------------
     @torch.inference_mode()
@@ -95,29 +109,32 @@ class Generator:
             torch.as_tensor(req.context_contacts, dtype=torch.float32)[None]
         ctx = self.norm.norm(pack(wpos, wrot, ccon))                          # (1, 2, 247)
 
+        traj, full = self.trajectory_stage, self.fullbody_stage
         # ---- stage 1 conditions
-        g1 = self.s1.groups.slices
-        c1 = torch.zeros(1, WINDOW, self.s1.cond_ch)
-        m1 = torch.zeros_like(c1)
-        c1[:, :CONTEXT, g1["context"]] = self.s1.sample_from_full(ctx)
-        m1[:, :CONTEXT, g1["context"]] = 1
+        g1 = traj.groups.slices
+        cond1 = torch.zeros(1, WINDOW, traj.cond_ch)
+        mask1 = torch.zeros_like(cond1)
+        cond1[:, :CONTEXT, g1["context"]] = traj.sample_from_full(ctx)
+        mask1[:, :CONTEXT, g1["context"]] = 1
         rt = yaw_matrix(-yaw)[0]
         if req.target_xy is not None:
             d = torch.tensor([float(req.target_xy[0]), float(req.target_xy[1]), 0.0]) - origin[0]
             local = (rt @ d)[:2]
-            c1[:, -1, g1["target_xy"]] = (local - self.s1.norm.mean[:2]) / self.s1.norm.std[:2]
-            m1[:, -1, g1["target_xy"]] = 1
+            cond1[:, -1, g1["target_xy"]] = (local - traj.norm.mean[:2]) / traj.norm.std[:2]
+            mask1[:, -1, g1["target_xy"]] = 1
         if req.target_heading is not None:
             h = float(req.target_heading) - float(yaw[0])
-            c1[:, -1, g1["target_heading"]] = torch.tensor([np.cos(h), np.sin(h)], dtype=torch.float32)
-            m1[:, -1, g1["target_heading"]] = 1
-        inp1 = self._inpainter("trajectory", req.inpaint, self.s1.norm, STAGE1_CH)
-        p1 = self.m1.prepare(c1, m1)
+            cond1[:, -1, g1["target_heading"]] = torch.tensor([np.cos(h), np.sin(h)], dtype=torch.float32)
+            mask1[:, -1, g1["target_heading"]] = 1
+        inp1 = self._inpainter("trajectory", req.inpaint, traj.norm, STAGE1_CH)
+        p1 = self.trajectory_net.prepare(cond1, mask1)
+        allow = None if self.physics is None else self._root_allowance(inp1, traj.norm)
+        guide1 = None if allow is None else RootReachGuide(self.physics, traj.norm, allow)
         best, best_z = None, -np.inf
         for _ in range(1 + (RETRIES if req.min_root_z is not None else 0)):
-            y = self.sched.sample(lambda x, t: self.m1(x, t, prepared=p1), (1, WINDOW, STAGE1_CH), self.steps,
-                                  gen, inp1, 1.0)
-            z = float(self.s1.norm.denorm(y)[0, CONTEXT:, 2].min())
+            y = self.sched.sample(lambda x, t: self.trajectory_net(x, t, prepared=p1), (1, WINDOW, STAGE1_CH),
+                                  self.steps, gen, inp1, 1.0, guide=guide1)
+            z = float(traj.norm.denorm(y)[0, CONTEXT:, 2].min())
             if z > best_z:
                 best, best_z = y, z
             if req.min_root_z is None or z >= req.min_root_z:
@@ -126,24 +143,57 @@ class Generator:
         y = best
 
         # ---- stage 2 conditions
-        g2 = self.s2.groups.slices
-        c2 = torch.zeros(1, WINDOW, self.s2.cond_ch)
-        m2 = torch.zeros_like(c2)
-        c2[..., g2["trajectory"]] = y            # same per-channel statistics in both stages
-        m2[..., g2["trajectory"]] = 1
+        g2 = full.groups.slices
+        cond2 = torch.zeros(1, WINDOW, full.cond_ch)
+        mask2 = torch.zeros_like(cond2)
+        cond2[..., g2["trajectory"]] = y            # same per-channel statistics in both stages
+        mask2[..., g2["trajectory"]] = 1
         if req.head_rot is not None:
             hr = rt @ torch.as_tensor(req.head_rot, dtype=torch.float32)        # (32, 3, 3)
             h6 = torch.cat([hr[..., :, 0], hr[..., :, 1]], -1)
             hn = self.norm.subset(list(range(DOG.head * 9 + 3, DOG.head * 9 + 9)))
-            c2[0, :, g2["head"]] = hn.norm(h6)
-            m2[..., g2["head"]] = 1
-        c2[:, :CONTEXT, g2["context"]] = ctx
-        m2[:, :CONTEXT, g2["context"]] = 1
+            cond2[0, :, g2["head"]] = hn.norm(h6)
+            mask2[..., g2["head"]] = 1
+        cond2[:, :CONTEXT, g2["context"]] = ctx
+        mask2[:, :CONTEXT, g2["context"]] = 1
         inp2 = self._inpainter("fullbody", req.inpaint, self.norm, FULL_CH)
-        p2 = self.m2.prepare(c2, m2)
-        x = self.sched.sample(lambda x, t: self.m2(x, t, prepared=p2), (1, WINDOW, FULL_CH), self.steps,
-                              gen, inp2, 1.0)
+        p2 = self.fullbody_net.prepare(cond2, mask2)
+        denoise2 = lambda x, t: self.fullbody_net(x, t, prepared=p2)  # noqa: E731
+        if self.physics is None:
+            x = self.sched.sample(denoise2, (1, WINDOW, FULL_CH), self.steps, gen, inp2, 1.0)
+        else:
+            x = self._physical_sample(denoise2, traj.norm.denorm(y)[..., 2], allow, gen, inp2)
         return self._to_world(x, origin, yaw)
+
+    def _root_allowance(self, inpaint: Callable | None, norm: Normalizer) -> torch.Tensor:
+        """(1, 32) the highest root stage 1 may have under physics: the hind legs' reach, or
+        what the caller's inpainting imposes on the root (a jump arc) where that is higher."""
+        allow = torch.full((1, WINDOW), self.physics.max_root_height_m)
+        if inpaint is not None:
+            z, m = inpaint(None, 0.0)
+            c = RootReachGuide.ROOT_Z
+            want = norm.denorm(z)[..., c]
+            allow = torch.where(m[..., c] > 0, torch.maximum(allow, want), allow)
+        return allow
+
+    def _physical_sample(self, denoise: Callable, root_z: torch.Tensor, allow: torch.Tensor,
+                         gen: torch.Generator, inpaint: Callable | None) -> torch.Tensor:
+        """Stage 2 with physics guidance; sampled again (fresh noise, at most
+        ``resample_tries`` times) while too many new frames float off a jump; the best is kept."""
+        cfg = self.physics
+        flight_ok = flight_allowed(root_z, cfg, allow)
+        best, best_f = None, np.inf
+        for _ in range(1 + int(cfg.resample_tries)):
+            x = self.sched.sample(denoise, (1, WINDOW, FULL_CH), self.steps, gen, inpaint, 1.0,
+                                  guide=PhysicsGuide(cfg, self.norm, flight_ok, self.steps))
+            paws = key_points(x, self.norm)[0]
+            f = float(float_fraction(paws[:, CONTEXT:], flight_ok[:, CONTEXT:], cfg)[0])
+            if f < best_f:
+                best, best_f = x, f
+            if f <= cfg.resample_float_frac:
+                break
+            self.physics_resamples += 1
+        return best
 
     def _inpainter(self, stage: str, targets: list, norm: Normalizer, ch: int) -> Callable | None:
         mine = [t for t in targets if t.stage == stage]
@@ -171,5 +221,5 @@ class Generator:
         _, fk_pos = fk_torch(local, self.offsets, DOG.parents, pos[..., 0, :])
         wpos, wrot = from_window(fk_pos, rot, origin, yaw)
         contacts = d[..., CONTACT_SLICE].clamp(0, 1)
-        return DogMotion(wpos[0].double().numpy(), wrot[0].double().numpy(), 60.0,
+        return DogMotion(wpos[0].double().numpy(), wrot[0].double().numpy(), FPS,
                          contacts[0].double().numpy())

@@ -8,6 +8,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from capture.cliutil import save_figure  # noqa: E402
+
 
 def plot_loss_curve(history: dict, path: str | Path, title: str = "") -> None:
     fig, ax = plt.subplots(figsize=(6, 3.5), dpi=100)
@@ -20,7 +22,4 @@ def plot_loss_curve(history: dict, path: str | Path, title: str = "") -> None:
     ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend()
-    fig.tight_layout()
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
+    save_figure(fig, path)

@@ -11,10 +11,11 @@ from typing import Callable, Protocol
 
 import numpy as np
 
+from t2f.convention import FPS
 from t2f.dogmotion import DogMotion, dog_fk
-from t2f.kinematics import global_to_local_rot
 from t2f.features import CONTEXT, WINDOW
 from t2f.generator import Generator, WindowRequest
+from t2f.kinematics import global_to_local_rot
 from t2f.rotations import matrix_to_quat, quat_slerp, quat_to_matrix
 from t2f.skeleton import DOG
 
@@ -34,7 +35,7 @@ def default_pose(kind: str = "stand") -> DogMotion:
     if kind not in ("stand", "sit"):
         raise ValueError(f"pose must be one of stand, sit; got {kind!r}")
     with np.load(POSES_FILE) as z:
-        return DogMotion(z[f"{kind}_pos"].astype(np.float64), z[f"{kind}_rot"].astype(np.float64), 60.0,
+        return DogMotion(z[f"{kind}_pos"].astype(np.float64), z[f"{kind}_rot"].astype(np.float64), FPS,
                          z[f"{kind}_contacts"].astype(np.float64))
 
 
@@ -51,7 +52,7 @@ def blend_frames(old: DogMotion, new: DogMotion) -> DogMotion:
     con = None
     if old.contacts is not None and new.contacts is not None:
         con = (1 - w[:, None]) * old.contacts + w[:, None] * new.contacts
-    return DogMotion(pos, rot, 60.0, con)
+    return DogMotion(pos, rot, FPS, con)
 
 
 class Rollout:
@@ -75,7 +76,7 @@ class Rollout:
         p = np.concatenate(self.pos[-2:])[-CONTEXT:]
         r = np.concatenate(self.rot[-2:])[-CONTEXT:]
         c = np.concatenate(self.con[-2:])[-CONTEXT:]
-        return DogMotion(p, r, 60.0, c)
+        return DogMotion(p, r, FPS, c)
 
     def step(self, req: WindowRequest) -> DogMotion:
         """Generate the next window; returns its 30 new frames (after blending the overlap)."""
@@ -100,7 +101,7 @@ class Rollout:
         self.con.append(c)
 
     def motion(self) -> DogMotion:
-        return DogMotion(np.concatenate(self.pos), np.concatenate(self.rot), 60.0, np.concatenate(self.con))
+        return DogMotion(np.concatenate(self.pos), np.concatenate(self.rot), FPS, np.concatenate(self.con))
 
 
 def run(gen: Generator, driver: Driver, start: DogMotion, seed: int = 0,

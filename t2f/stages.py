@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import torch
 
-from t2f.features import (CONTEXT, FULL_CH, HEAD_ROT_IN_FULL, N_JOINTS, STAGE1_CH, STAGE1_IN_FULL,
-                          CONTACT_SLICE, JOINT_CH, Normalizer)
+from t2f.features import (CONTACT_SLICE, CONTEXT, FULL_CH, HEAD_ROT_IN_FULL, JOINT_CH, N_JOINTS,
+                          STAGE1_CH, STAGE1_IN_FULL, Normalizer)
 from t2f.kinematics import positions_from_global_rot
 from t2f.rotations import sixd_to_matrix
 from t2f.skeleton import DOG
@@ -41,9 +41,14 @@ def _mse(a: torch.Tensor, b: torch.Tensor, w: torch.Tensor | None = None) -> tor
     return (d * w).sum() / w.sum().clamp_min(1.0)
 
 
-def _drop(b: int, p: float, gen: torch.Generator) -> torch.Tensor:
-    """(B, 1, 1) keep mask."""
-    return (torch.rand(b, generator=gen) >= p).float().view(b, 1, 1)
+def drop_groups(mask: torch.Tensor, groups: Groups, dropout: dict[str, float], gen: torch.Generator | None) -> None:
+    """Condition dropout, in place: each group of ``mask`` (B, T, C) is zeroed for a random
+    share ``dropout[name]`` of the batch, independently per group, so the model learns to work
+    with any subset of its conditions (and classifier-free style without any)."""
+    b = mask.shape[0]
+    for name, p in dropout.items():
+        keep = (torch.rand(b, generator=gen) >= p).float().view(b, 1, 1)
+        mask[..., groups.slices[name]] *= keep
 
 
 class TrajectoryStage:
@@ -74,8 +79,7 @@ class TrajectoryStage:
         cond[:, -1, g["target_heading"]] = heading_cs(self.norm.denorm(x0)[:, -1, 3:9])
         mask[:, -1, g["target_heading"]] = 1
         if drop:
-            for name, p in self.dropout.items():
-                mask[..., g[name]] *= _drop(b, p, gen)
+            drop_groups(mask, self.groups, self.dropout, gen)
         return cond, mask
 
     def losses(self, x0_hat, x0, cond, mask, contacts=None) -> dict[str, torch.Tensor]:
@@ -115,8 +119,7 @@ class FullBodyStage:
         cond[:, :CONTEXT, g["context"]] = x0[:, :CONTEXT]
         mask[:, :CONTEXT, g["context"]] = 1
         if drop:
-            for name, p in self.dropout.items():
-                mask[..., g[name]] *= _drop(b, p, gen)
+            drop_groups(mask, self.groups, self.dropout, gen)
         return cond, mask
 
     def losses(self, x0_hat, x0, cond, mask, contacts=None) -> dict[str, torch.Tensor]:

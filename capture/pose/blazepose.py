@@ -8,12 +8,22 @@ import cv2
 import numpy as np
 
 from capture.pose.base import PoseEstimator
-from capture.pose.detector import PersonDetector, default_detector
+from capture.pose.detector import PersonDetector
 from capture.pose.filters import OneEuroFilter
 from capture.pose.gating import GateConfig, PresenceGate, plausible_pose
 from capture.pose.landmark_model import HIP_CENTER, SCALE_POINT, LandmarkModel, LandmarkOutput
 from capture.pose.roi import ROI_SCALE, roi_from_alignment, rotation_2d
 from capture.types import N_LANDMARKS, PoseResult, Roi
+
+
+def default_detector() -> PersonDetector:
+    """The BlazePose detector when a TFLite runtime (ai-edge-litert) is installed, else HOG."""
+    try:
+        from capture.pose.detector_blazepose import BlazePoseDetector
+        return BlazePoseDetector()
+    except ImportError:
+        from capture.pose.detector_hog import HogDetector
+        return HogDetector()
 
 
 @dataclass

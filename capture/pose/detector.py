@@ -1,4 +1,8 @@
-"""The person-detector role: find a person's ROI in a whole frame (to start and to re-acquire)."""
+"""The person-detector role: find a person's ROI in a whole frame (to start and to re-acquire).
+
+The backends (detector_blazepose, detector_hog) implement it; the choice between them is made
+by the estimator that uses them (capture.pose.blazepose.default_detector), so the role never
+imports its implementations."""
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
@@ -15,13 +19,3 @@ class PersonDetector(ABC):
 
     @abstractmethod
     def detect(self, image_rgb: np.ndarray) -> Roi | None: ...
-
-
-def default_detector() -> PersonDetector:
-    """The BlazePose detector when a TFLite runtime (ai-edge-litert) is installed, else HOG."""
-    try:
-        from capture.pose.detector_blazepose import BlazePoseDetector
-        return BlazePoseDetector()
-    except ImportError:
-        from capture.pose.detector_hog import HogDetector
-        return HogDetector()

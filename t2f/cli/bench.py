@@ -1,10 +1,11 @@
 """t2f-bench: generation speed on this machine.
 
 usage: t2f-bench [--json FILE] [--windows N] [--steps K] [--threads T] [--checkpoints DIR]
-                 [--human CLIP] [--retarget-threads T]
+                 [--human CLIP] [--retarget-threads T] [--no-physics]
 
 Milliseconds per 32-frame window for stage 1, stage 2 and both (25 DDIM steps, batch 1,
-torch.inference_mode, median of N >= 20 windows), the wall time of a 10-second
+torch.inference_mode, median of N >= 20 windows; "both" is Generator.window, with the
+physics guidance of stage 2 unless --no-physics), the wall time of a 10-second
 autoregressive rollout (20 windows with blending), and of retargeting the first 10 s of a
 human clip as t2f-retarget does (auto mode, smoothing and paw pinning, 2 threads).  The paper:
 203 ms per window for both stages and 4 s per 10 s clip on an RTX 4090; our bars are 200 ms
@@ -18,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from t2f.cli import doc_parser, fail, write_json
+from capture.cliutil import doc_parser, fail, write_json
 from t2f.data import SHARED_DIR
 
 DEFAULT_HUMAN = SHARED_DIR / "data" / "human" / "sit_chair" / "samp_chair_mo_full.npz"
@@ -35,6 +36,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="human clip whose first 10 s are retargeted (default: the SAMP chair clip: "
                          "walk to a chair, sit)")
     ap.add_argument("--retarget-threads", type=int, default=2, help="torch threads for the retarget (default 2)")
+    ap.add_argument("--no-physics", action="store_true", help="the paper's plain sampler (no t2f.physics guidance)")
     a = ap.parse_args(argv)
     if a.windows < 1:
         fail("t2f-bench", "--windows must be positive")
@@ -46,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
     from t2f.unet import n_params
     torch.set_num_threads(a.threads)
     try:
-        gen = Generator.from_dir(a.checkpoints, steps=a.steps)
+        gen = Generator.from_dir(a.checkpoints, steps=a.steps, physics=not a.no_physics)
     except FileNotFoundError as e:
         fail("t2f-bench", str(e))
     pose = default_pose("stand")
@@ -70,8 +72,8 @@ def main(argv: list[str] | None = None) -> int:
     req = WindowRequest(pose.positions, pose.rotations, pose.contacts,
                         target_xy=pose.positions[-1, 0, :2] + np.array([0.6, 0.1]), target_heading=0.3,
                         head_rot=np.repeat(pose.rotations[-1:, 4], WINDOW, axis=0))
-    s1 = timed(lambda: stage(gen.m1, STAGE1_CH, gen.s1.cond_ch), a.windows)
-    s2 = timed(lambda: stage(gen.m2, FULL_CH, gen.s2.cond_ch), a.windows)
+    s1 = timed(lambda: stage(gen.trajectory_net, STAGE1_CH, gen.trajectory_stage.cond_ch), a.windows)
+    s2 = timed(lambda: stage(gen.fullbody_net, FULL_CH, gen.fullbody_stage.cond_ch), a.windows)
     both = timed(lambda: gen.window(req), a.windows)
 
     class Forward:
@@ -96,8 +98,8 @@ def main(argv: list[str] | None = None) -> int:
     else:
         print(f"t2f-bench: {a.human} not found; the retarget timing is skipped", file=sys.stderr)
     res = {
-        "threads": a.threads, "ddim_steps": a.steps, "windows": a.windows,
-        "stage1_params": n_params(gen.m1), "stage2_params": n_params(gen.m2),
+        "threads": a.threads, "ddim_steps": a.steps, "windows": a.windows, "physics": not a.no_physics,
+        "stage1_params": n_params(gen.trajectory_net), "stage2_params": n_params(gen.fullbody_net),
         "stage1_ms_p50": s1[0], "stage1_ms_p90": s1[1], "stage2_ms_p50": s2[0], "stage2_ms_p90": s2[1],
         "window_ms_p50": both[0], "window_ms_p90": both[1], "rollout_10s_wall_s": roll,
     }

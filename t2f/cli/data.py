@@ -19,7 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from t2f.cli import doc_parser, fail, write_json
+from capture.cliutil import doc_parser, fail, save_figure, write_json
+from t2f.convention import FPS
 
 
 def dataset_stats(ds) -> dict:
@@ -28,12 +29,12 @@ def dataset_stats(ds) -> dict:
     speeds, heights = [], []
     for s, n in zip(ds.clip_start, ds.clip_len):
         p = root[s:s + n]
-        speeds.append(np.linalg.norm(np.gradient(p[:, :2], axis=0), axis=-1) * 60.0)
+        speeds.append(np.linalg.norm(np.gradient(p[:, :2], axis=0), axis=-1) * FPS)
         heights.append(p[:, 2])
     sp, h = np.concatenate(speeds), np.concatenate(heights)
     cache = ds.cache_path
     return {
-        "clips": len(ds.clip_names), "frames": ds.n_frames, "minutes": ds.n_frames / 60.0 / 60.0,
+        "clips": len(ds.clip_names), "frames": ds.n_frames, "minutes": ds.n_frames / FPS / 60.0,
         "root_height_median_m": float(np.median(h)), "root_height_min_m": float(h.min()),
         "root_height_max_m": float(h.max()),
         "root_height_p5_p95_m": [float(np.percentile(h, 5)), float(np.percentile(h, 95))],
@@ -62,10 +63,7 @@ def plot_stats(st: dict, path: Path) -> None:
     ax[1].set_xlabel("root horizontal speed (m/s)")
     ax[1].set_yscale("log")
     fig.suptitle(f"MANN: {st['clips']} clips, {st['minutes']:.1f} min")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def cmd_stats(a) -> int:
@@ -118,26 +116,23 @@ def cmd_spikes(a) -> int:
     t_big, j_big = max(sp.tolist(), key=lambda tj: ang[tj[0] - 1, tj[1]])
     kids = DOG.children(j_big)
     j_pos = kids[0] if kids else j_big
-    lo, hi = max(0, t_big - 60), min(rot.shape[0] - 1, t_big + 60)
+    lo, hi = max(0, t_big - int(FPS)), min(rot.shape[0] - 1, t_big + int(FPS))   # +-1 s
     fig, axs = plt.subplots(2, 1, figsize=(9, 5), dpi=100)
-    t = np.arange(lo, hi) / 60.0
+    t = np.arange(lo, hi) / FPS
     ang2 = clean._rot_angle_deg(rot2[:-1], rot2[1:])
-    axs[0].plot(t, ang[lo:hi, j_big] * 60, lw=1.5, label="before")
-    axs[0].plot(t, ang2[lo:hi, j_big] * 60, lw=1.0, label="after despiking")
+    axs[0].plot(t, ang[lo:hi, j_big] * FPS, lw=1.5, label="before")
+    axs[0].plot(t, ang2[lo:hi, j_big] * FPS, lw=1.0, label="after despiking")
     axs[0].set_ylabel(f"{DOG.names[j_big]}\nangular speed (deg/s)")
     axs[0].legend(fontsize=8)
     for p, lab in ((before, "before"), (after, "after despiking")):
-        v = np.linalg.norm(np.diff(p[:, j_pos] * CM, axis=0), axis=-1) * 60.0
+        v = np.linalg.norm(np.diff(p[:, j_pos] * CM, axis=0), axis=-1) * FPS
         axs[1].plot(t, v[lo:hi], lw=1.2, label=lab)
     axs[1].set_ylabel(f"{DOG.names[j_pos]}\nspeed (m/s)")
     axs[1].set_xlabel("time (s)")
     axs[1].legend(fontsize=8)
     fig.suptitle(f"{Path(a.clip).name}: {len(sp)} spikes (frame, joint) removed; largest at "
-                 f"{t_big / 60:.2f} s")
-    fig.tight_layout()
-    out = Path(a.plot or "spikes.png")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
+                 f"{t_big / FPS:.2f} s")
+    out = save_figure(fig, a.plot or "spikes.png")
     print(f"{len(sp)} spikes in {a.clip}; plot {out}")
     return 0
 
@@ -160,7 +155,7 @@ def head_offset(ds) -> np.ndarray:
         sl = slice(int(ds.clip_start[c]), int(ds.clip_start[c] + ds.clip_len[c]))
         rot = sixd_to_matrix(ds.rot6d[sl][:, [DOG.root, DOG.head]].astype(np.float64))
         p = ds.positions[sl, DOG.root]
-        speed = np.linalg.norm(np.gradient(p[:, :2], axis=0), axis=-1) * 60
+        speed = np.linalg.norm(np.gradient(p[:, :2], axis=0), axis=-1) * FPS
         sel = (p[:, 2] > 0.4) & (speed < 0.5)
         if sel.any():
             m = yaw_matrix(-root_heading(rot[sel, 0])) @ rot[sel, 1]

@@ -6,6 +6,7 @@ usage:
   t2f-eval transfer [--clips DIR] [--json FILE] [--markdown FILE] [--plots DIR]
   t2f-eval table [--clips DIR] [--json FILE] [--plot FILE] [--markdown FILE]
                  [--checkpoints DIR] [--max-clips N] [--seconds S]
+  t2f-eval results [--dir docs/results] [-o docs/RESULTS.md]
 
 reconstruct  drives the generator with conditions from the validation dog clips (target root
              xy and heading every window, head orientation every frame), rolls out
@@ -15,6 +16,7 @@ reconstruct  drives the generator with conditions from the validation dog clips 
 transfer     retargets every human clip (default ../shared/data/human) in auto mode and checks
              the behaviour of its category (walk/run distance, turn direction, jump height,
              paw raise, recovery after walking backwards, sitting).
+results      writes docs/RESULTS.md from the JSON files of make report (no figure typed by hand).
 table        the paper's Table 3 with gamma = 1: FID (features of our motion VAE) and foot
              sliding for GT validation, ours (reconstruct), the motion-matching baseline
              (retarget) and ours (retarget), on the human clips.
@@ -27,9 +29,10 @@ from pathlib import Path
 
 import numpy as np
 
-from t2f.cli import add_generator_args, doc_parser, fail, write_json
+from capture.cliutil import doc_parser, fail, save_figure, write_json
+from t2f.cli.args import add_generator_args
 from t2f.data import SHARED_DIR
-from t2f.evaluation import add_table_parser
+from t2f.cli.table import add_table_parser
 
 
 def cmd_reconstruct(a) -> int:
@@ -38,10 +41,10 @@ def cmd_reconstruct(a) -> int:
 
     from t2f.data.mann import load_dataset, validation_clips
     from t2f.generator import Generator
-    from t2f.reconstruct import reconstruct_clip
+    from t2f.evaluation.reconstruct import reconstruct_clip
     torch.set_num_threads(a.threads)
     try:
-        gen = Generator.from_dir(a.checkpoints, steps=a.steps)
+        gen = Generator.from_dir(a.checkpoints, steps=a.steps, physics=not a.no_physics)
         ds = load_dataset(a.data, progress=False)
     except (FileNotFoundError, ValueError) as e:
         fail("t2f-eval", str(e))
@@ -97,23 +100,20 @@ def plot_paths(ds, outs, names, path: Path) -> None:
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_title(n, fontsize=9)
         ax.legend(fontsize=7)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def cmd_transfer(a) -> int:
     import torch
 
     from t2f.generator import Generator
-    from t2f.transfer.report import markdown, transfer_table
+    from t2f.evaluation.transfer import markdown, transfer_table
     torch.set_num_threads(a.threads)
     root = Path(a.clips) if a.clips else SHARED_DIR / "data" / "human"
     if not root.is_dir():
         fail("t2f-eval", f"{root}: no such folder of human clips")
     try:
-        gen = Generator.from_dir(a.checkpoints, steps=a.steps)
+        gen = Generator.from_dir(a.checkpoints, steps=a.steps, physics=not a.no_physics)
     except FileNotFoundError as e:
         fail("t2f-eval", str(e))
     rows = transfer_table(gen, root, Path(a.plots) if a.plots else None, a.seed)
@@ -124,6 +124,18 @@ def cmd_transfer(a) -> int:
         Path(a.markdown).write_text(md + "\n")
     if a.json:
         write_json(a.json, {"rows": rows})
+    return 0
+
+
+def cmd_results(a) -> int:
+    from t2f.evaluation.results import results_page
+    d = Path(a.dir)
+    if not d.is_dir():
+        fail("t2f-eval", f"{d}: no such folder of results (make report writes docs/results)")
+    out = Path(a.output)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(results_page(d))
+    print(f"wrote {out}")
     return 0
 
 
@@ -148,6 +160,10 @@ def main(argv: list[str] | None = None) -> int:
     add_generator_args(s)
     s.set_defaults(fn=cmd_transfer)
     add_table_parser(sub)
+    s = sub.add_parser("results", help="write the results page (docs/RESULTS.md) from make report's JSON files")
+    s.add_argument("--dir", default="docs/results", help="folder of result JSON files (default %(default)s)")
+    s.add_argument("-o", "--output", default="docs/RESULTS.md", help="markdown page to write (default %(default)s)")
+    s.set_defaults(fn=cmd_results)
     a = ap.parse_args(argv)
     return a.fn(a)
 

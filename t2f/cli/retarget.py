@@ -2,6 +2,7 @@
 
 usage: t2f-retarget HUMAN.bvh|HUMAN.npz -o DOG.bvh [--mode MODE] [--gamma G] [--tau T]
                     [--seed N] [--steps K] [--start stand|sit] [--json METRICS.json] [--plot PLOT.png]
+                    [--no-physics]
 
 MODE is `auto` (default: chosen per moment from the human signal), a preset
 (walk, run, jump, sit, lie, puppeteer, look, nolook; combine with +, e.g. walk+puppeteer),
@@ -14,7 +15,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from t2f.cli import doc_parser, fail, write_json
+from capture.cliutil import doc_parser, fail, write_json
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -32,6 +33,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--plot", default=None, help="top view, heights with mode bands, paw contacts")
     ap.add_argument("--no-footlock", action="store_true", help="no paw pinning (t2f.footlock)")
     ap.add_argument("--no-smooth", action="store_true", help="no temporal smoothing (t2f.smooth)")
+    ap.add_argument("--no-physics", action="store_true",
+                    help="the paper's plain sampler: no physics guidance of stage 2 (t2f.physics)")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--checkpoints", default=None, help="folder with trajectory.pt and fullbody.pt")
     a = ap.parse_args(argv)
@@ -52,7 +55,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         parse_mode_spec(a.mode)
         human = load_human(a.human)
-        gen = Generator.from_dir(a.checkpoints, steps=a.steps, tau=a.tau)
+        gen = Generator.from_dir(a.checkpoints, steps=a.steps, tau=a.tau, physics=not a.no_physics)
     except (FileNotFoundError, BvhError, ValueError) as e:
         fail("t2f-retarget", str(e))
     if human.n_frames < 2:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import sys
 
-from t2f.cli import doc_parser, fail
+from capture.cliutil import doc_parser, fail
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from t2f.convention import FPS
 from t2f.dogmotion import DogMotion, dog_fk
 from t2f.features import mirror
 from t2f.human import HumanMotion
@@ -39,7 +40,7 @@ FUTURE = (10, 20, 30)
 #: frames where every paw stays this high (metres) for ELEVATED_FRAMES or more are not on the
 #: floor (MANN has ~65 s of a dog standing on a raised surface, D1_ex03_KAN02_006; no jump is
 #: airborne for a second): they are never matched, since our dog walks on the floor
-ELEVATED_M, ELEVATED_FRAMES = 0.2, 60
+ELEVATED_M, ELEVATED_FRAMES = 0.2, int(FPS)    # 1 s
 GROUPS = {"traj_pos": 6, "traj_dir": 6, "paw_pos": 12, "paw_vel": 12, "root_vel": 2}
 
 
@@ -241,7 +242,7 @@ class MotionMatcher:
             root = np.array([xy[t, 0], xy[t, 1], z])
             _, p = dog_fk(global_to_local_rot(g[None], DOG.parents), root[None])
             pos[t], rot[t], con[t] = p[0], g, c
-        return DogMotion(pos, rot, 60.0, con if db.has_contacts else None)
+        return DogMotion(pos, rot, FPS, con if db.has_contacts else None)
 
 
 __all__ = ["MatcherConfig", "MotionDatabase", "MotionMatcher", "elevated", "mirror_motion", "trajectory_features"]

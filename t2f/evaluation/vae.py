@@ -1,7 +1,7 @@
 """A small motion VAE, trained on dog windows, whose encoder is the FID feature extractor.
 
-usage: python -m t2f.evaluation.vae [--out t2f/checkpoints/motion_vae.pt] [--steps N]
-                                    [--batch B] [--seed S] [--threads T] [--data DIR]
+Trained by ``python -m t2f.cli.vae [--out t2f/checkpoints/motion_vae.pt] [--steps N]
+[--batch B] [--seed S] [--threads T] [--data DIR]``.
 
 Input: 32-frame windows (60 fps, the generator's window length) of the training split,
 canonicalised exactly like the generator's training data (t2f.features: every joint in the
@@ -29,8 +29,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from t2f.cli import doc_parser
-from t2f.features import N_JOINTS, JOINT_CH, WINDOW, Normalizer
+from t2f.features import JOINT_CH, N_JOINTS, WINDOW, Normalizer
 
 #: the motion channels of the full feature vector (contacts dropped)
 MOTION_CH = N_JOINTS * JOINT_CH
@@ -111,7 +110,7 @@ def load_vae(path: str | Path | None = None) -> LoadedVAE:
     path = Path(path) if path else DEFAULT_PATH
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no motion VAE checkpoint (train one with "
-                                f"python -m t2f.evaluation.vae --out {path})")
+                                f"python -m t2f.cli.vae --out {path})")
     try:
         ck = torch.load(path, map_location="cpu", weights_only=False)
         model = MotionVAE(VAEConfig(**ck["config"]))
@@ -193,31 +192,3 @@ def train(out: Path, tcfg: TrainConfig, vcfg: VAEConfig, data_dir: str | None = 
     torch.save(ck, tmp)
     tmp.replace(out)
     return ck
-
-
-def main(argv: list[str] | None = None) -> int:
-    ap = doc_parser("t2f.evaluation.vae", __doc__)
-    d = TrainConfig()
-    ap.add_argument("--out", default=str(DEFAULT_PATH), help="checkpoint to write")
-    ap.add_argument("--steps", type=int, default=d.steps)
-    ap.add_argument("--batch", type=int, default=d.batch)
-    ap.add_argument("--lr", type=float, default=d.lr)
-    ap.add_argument("--latent", type=int, default=VAEConfig.latent)
-    ap.add_argument("--seed", type=int, default=d.seed)
-    ap.add_argument("--threads", type=int, default=1)
-    ap.add_argument("--data", default=None, help="MANN BVH folder (default ../shared/data/mann)")
-    a = ap.parse_args(argv)
-    torch.set_num_threads(a.threads)
-    try:
-        ck = train(Path(a.out), TrainConfig(a.steps, a.batch, a.lr, a.seed), VAEConfig(latent=a.latent), a.data)
-    except (FileNotFoundError, ValueError) as e:
-        print(f"t2f.evaluation.vae: error: {e}", file=sys.stderr)
-        return 2
-    v = ck["val"]
-    print(f"wrote {a.out}: step {ck['step']}, {ck['train_seconds']:.0f} s; validation reconstruction "
-          f"mse {v['mse_normalised']:.4f} (normalised), joint position error {v['joint_position_error_cm']:.2f} cm")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -10,12 +10,12 @@ from typing import Callable
 
 import numpy as np
 
+from t2f.convention import FPS
 from t2f.features import CONTEXT, WINDOW
 from t2f.transfer import targets
 from t2f.transfer.features import HumanFeatures
 from t2f.transfer.presets import JUMP_ARC_G, JUMP_EPS_M, JUMP_MIN_RISE_M, M_Q_WALK, STAND, Preset
 
-FPS = 60.0
 ROOT_Z_RANGE_M = (0.04, 1.3)
 #: ground return: see inpaint_targets
 GROUND_RETURN_ABOVE_M = 0.6

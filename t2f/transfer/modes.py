@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from t2f.convention import FPS
 from t2f.transfer.features import HumanFeatures
 from t2f.transfer.presets import parse_preset
 
@@ -59,7 +60,7 @@ def _smooth(x: np.ndarray, n: int) -> np.ndarray:
 class AutoMode:
     """Stateful per-frame classifier (works offline over a clip and online frame by frame)."""
 
-    def __init__(self, th: AutoThresholds = AutoThresholds(), fps: float = 60.0):
+    def __init__(self, th: AutoThresholds = AutoThresholds(), fps: float = FPS):
         self.th, self.fps = th, fps
         self.mode, self.since, self.puppet, self.last_air = "walk", -10 ** 9, False, -10 ** 9
         self.air_since: int | None = None
@@ -129,7 +130,7 @@ class AutoMode:
         return self.mode + ("+puppeteer" if self.puppet else "")
 
 
-def signals(f: HumanFeatures, fps: float = 60.0) -> dict[str, np.ndarray]:
+def signals(f: HumanFeatures, fps: float = FPS) -> dict[str, np.ndarray]:
     v = np.gradient(f.root_xy, axis=0) * fps
     return {
         "rel_z": f.pelvis_z / max(f.standing_pelvis_z, 1e-3),
@@ -139,7 +140,7 @@ def signals(f: HumanFeatures, fps: float = 60.0) -> dict[str, np.ndarray]:
     }
 
 
-def auto_modes(f: HumanFeatures, fps: float = 60.0, th: AutoThresholds = AutoThresholds()) -> list[str]:
+def auto_modes(f: HumanFeatures, fps: float = FPS, th: AutoThresholds = AutoThresholds()) -> list[str]:
     s = signals(f, fps)
     am = AutoMode(th, fps)
     return [am.update(i, s["rel_z"][i], s["feet_up"][i], s["hand_over"][i], s["speed"][i])
@@ -169,7 +170,7 @@ def parse_mode_spec(spec: str) -> tuple[str | None, list[tuple[float, float, str
     return None, ranges
 
 
-def modes_for_clip(f: HumanFeatures, spec: str = "auto", fps: float = 60.0) -> list[str]:
+def modes_for_clip(f: HumanFeatures, spec: str = "auto", fps: float = FPS) -> list[str]:
     whole, ranges = parse_mode_spec(spec)
     if whole is not None:
         return [whole] * f.n_frames
@@ -180,7 +181,7 @@ def modes_for_clip(f: HumanFeatures, spec: str = "auto", fps: float = 60.0) -> l
     return modes
 
 
-def mode_ranges(modes: list[str], fps: float = 60.0) -> list[dict]:
+def mode_ranges(modes: list[str], fps: float = FPS) -> list[dict]:
     """Run-length encode per-frame modes into [{'mode', 'start_s', 'end_s'}]."""
     out, start = [], 0
     for i in range(1, len(modes) + 1):

@@ -103,6 +103,35 @@ NO_LOOK = Preset("nolook", look=False)
 
 PRESETS = {p.name: p for p in (WALK, RUN, JUMP, SIT, LIE, PUPPETEER, LOOK, NO_LOOK)}
 LOCOMOTION = ("walk", "run", "jump", "sit", "lie")
+#: the gaits: a take-off turns them into a jump, and they set the dog's walking height
+GAITS = ("walk", "run")
+
+
+class Mode(str):
+    """A per-frame mode, spelt as users type it (``walk``, ``jump+puppeteer``, ``idle``): a base
+    behaviour, then modifiers joined by ``+``.  A str, so it prints, compares and goes into
+    JSON unchanged; its parts are read here and nowhere else."""
+    __slots__ = ()
+
+    @property
+    def base(self) -> str:
+        """The behaviour: one of LOCOMOTION, a lone modifier, or "idle" (nobody in view yet)."""
+        return self.split("+", 1)[0]
+
+    @property
+    def modifiers(self) -> tuple[str, ...]:
+        return tuple(self.split("+")[1:])
+
+    @property
+    def is_gait(self) -> bool:
+        return self.base in GAITS
+
+    def has(self, modifier: str) -> bool:
+        return modifier in self.modifiers
+
+    def with_base(self, base: str) -> "Mode":
+        """The same modifiers on another behaviour (walk+puppeteer -> jump+puppeteer)."""
+        return Mode("+".join((base, *self.modifiers)))
 
 
 def parse_preset(spec: str) -> Preset:

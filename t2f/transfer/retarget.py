@@ -8,6 +8,8 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from capture.cliutil import save_figure
+from t2f.convention import FPS
 from t2f.dogmotion import DogMotion, root_heading
 from t2f.features import NEW_FRAMES, WINDOW
 from t2f.generator import Generator
@@ -15,6 +17,7 @@ from t2f.human import HumanMotion
 from t2f.metrics import foot_sliding, heading_error_deg, is_finite
 from t2f.skeleton import DOG
 from t2f.transfer.modes import mode_ranges
+from t2f.transfer.presets import Mode
 from t2f.transfer.stream import TransferStream
 
 
@@ -36,13 +39,13 @@ def retarget(gen: Generator, human: HumanMotion, mode: str = "auto", gamma: floa
     n = human.n_frames
     bar = tqdm(total=n, desc="retarget", unit="frame", disable=not progress)
     for i in range(n):
-        for w in st.push(human.positions[i], i / 60.0):
+        for w in st.push(human.positions[i], i / FPS):
             if on_window:
-                on_window(w)
+                on_window(w.motion)
         bar.update(1)
     for w in st.flush():
         if on_window:
-            on_window(w)
+            on_window(w.motion)
     bar.close()
     dog = st.motion()
     wall = time.perf_counter() - t0
@@ -66,8 +69,8 @@ def metrics(dog: DogMotion, st: TransferStream, human: HumanMotion, wall: float)
     herr = heading_error_deg(root_heading(dog.rotations[have, DOG.root]), hh[have]) if hh is not None and len(have) else np.zeros(0)
     paws = dog.positions[:, [DOG.paws[0], DOG.paws[1]], 2]
     return {
-        "frames": int(f), "seconds": f / 60.0, "wall_s": wall,
-        "realtime_factor": (f / 60.0) / max(wall, 1e-9),
+        "frames": int(f), "seconds": f / FPS, "wall_s": wall,
+        "realtime_factor": (f / FPS) / max(wall, 1e-9),
         "window_ms_p50": float(np.median(st.window_ms)) if st.window_ms else None,
         "path_error_m": float(d.mean()) if len(d) else 0.0,
         "heading_error_deg": float(herr.mean()) if len(herr) else 0.0,
@@ -86,7 +89,7 @@ def metrics(dog: DogMotion, st: TransferStream, human: HumanMotion, wall: float)
 
 def _walking_height(z: np.ndarray, modes: list[str]) -> float:
     """Median root height over the frames in walk / run mode (the whole clip if none)."""
-    sel = [v for v, m in zip(z, modes) if m.split("+")[0] in ("walk", "run", "idle")]
+    sel = [v for v, m in zip(z, modes) if Mode(m).is_gait or Mode(m).base == "idle"]
     return float(np.median(sel if sel else z))
 
 
@@ -94,7 +97,7 @@ def plot_retarget(res: RetargetResult, human: HumanMotion, path: str | Path, tit
     from t2f.plots import plt
     dog, st = res.dog, res.stream
     f = dog.n_frames
-    t = np.arange(f) / 60.0
+    t = np.arange(f) / FPS
     fig = plt.figure(figsize=(11, 6.5), dpi=90)
     ax0 = fig.add_subplot(2, 2, (1, 3))
     if st.path:
@@ -112,9 +115,10 @@ def plot_retarget(res: RetargetResult, human: HumanMotion, path: str | Path, tit
     colors = {"walk": "#dddddd", "run": "#ffd27f", "jump": "#ff9f9f", "sit": "#9fd3ff", "lie": "#b9f2b9",
               "idle": "#f0f0f0"}
     for r in mode_ranges(st.modes[:f]):
-        base = r["mode"].split("+")[0]
+        mode = Mode(r["mode"])
+        base = mode.base
         ax1.axvspan(r["start_s"], r["end_s"], color=colors.get(base, "#eeeeee"), alpha=0.5, lw=0)
-        if "puppeteer" in r["mode"]:
+        if mode.has("puppeteer"):
             ax1.axvspan(r["start_s"], r["end_s"], ymin=0.9, ymax=1.0, color="purple", alpha=0.5, lw=0)
     ax1.set_ylabel("height (m)")
     ax1.set_title("heights; bands = mode (grey walk, orange run, red jump, blue sit, green lie; purple: puppeteer)",
@@ -133,7 +137,4 @@ def plot_retarget(res: RetargetResult, human: HumanMotion, path: str | Path, tit
     m = res.metrics
     fig.suptitle(f"{title}  path err {m['path_error_m']:.2f} m, heading err {m['heading_error_deg']:.1f} deg, "
                  f"sliding {m['foot_sliding_m_s']:.3f} m/s", fontsize=10)
-    fig.tight_layout()
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
+    save_figure(fig, path)

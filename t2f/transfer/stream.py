@@ -17,23 +17,24 @@ from __future__ import annotations
 
 import functools
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
+from t2f.convention import FPS
 from t2f.dogmotion import DogMotion, root_heading
 from t2f.features import CONTEXT, WINDOW
 from t2f.footlock import lock_feet
-from t2f.smooth import smooth_motion
 from t2f.generator import Generator, WindowRequest
 from t2f.rollout import POSES_FILE, Rollout, default_pose
 from t2f.rotations import axis_angle_matrix, yaw_matrix
 from t2f.skeleton import DOG
-from t2f.transfer.heights import inpaint_targets
+from t2f.smooth import smooth_motion
 from t2f.transfer.features import human_features
+from t2f.transfer.heights import inpaint_targets
 from t2f.transfer.modes import AutoMode, parse_mode_spec, signals
-from t2f.transfer.presets import Preset, parse_preset
+from t2f.transfer.presets import Mode, Preset, parse_preset
 
-FPS = 60.0
 #: the dog is never asked to cover more than this per window (m/s): a target beyond it (a
 #: human walking backwards, a tracking jump) is pulled in, and the path catches up later
 MAX_TARGET_SPEED_M_S = 4.5
@@ -48,6 +49,26 @@ MAX_TURN_PER_WINDOW_DEG = 60.0
 #: resampled when its root falls below this (t2f.generator.WindowRequest.min_root_z): the 5th
 #: percentile of MANN's root height while moving at 0.3-9 m/s is 0.39-0.41 m
 STANDING_FLOOR_M = 0.36
+
+
+@dataclass(frozen=True)
+class DogChunk:
+    """Dog frames just generated, stamped with the source clock: frame k of the chunk is at
+    ``t0_s + k / FPS`` seconds of the input's own timeline (a file's timestamps, a camera's
+    capture times), so whoever shows or sends it never numbers frames itself."""
+    motion: DogMotion
+    first_frame: int                  # index of its first frame in the whole dog motion
+    t0_s: float
+    modes: tuple[Mode, ...]           # the mode of each of its frames
+
+    @property
+    def n_frames(self) -> int:
+        return self.motion.n_frames
+
+    @property
+    def t_end_s(self) -> float:
+        """Time of its last frame."""
+        return self.t0_s + (self.n_frames - 1) / FPS
 
 
 def postprocess(m: DogMotion, smooth: bool, footlock: bool) -> DogMotion:
@@ -78,8 +99,8 @@ class TransferStream:
         self.whole, self.ranges = parse_mode_spec(mode)
         self.gamma_override, self.look_override = gamma, look
         self.ro = Rollout(gen, default_pose(start), seed)
-        self.h: list[np.ndarray | None] = []        # human frames at 60 fps (None = no person)
-        self.modes: list[str] = []
+        self.h: list[np.ndarray | None] = []        # human frames at FPS (None = no person)
+        self.modes: list[Mode] = []
         self.auto = AutoMode(fps=FPS)
         self.path: list[np.ndarray] = []             # dog target xy per frame
         self.dheading: float | None = None           # dog heading - human heading
@@ -96,9 +117,10 @@ class TransferStream:
         self.n_human_frames = 0
 
     # ---- input ----------------------------------------------------------------------------
-    def push(self, pos: np.ndarray | None, t: float) -> list[DogMotion]:
+    def push(self, pos: np.ndarray | None, t: float) -> list[DogChunk]:
         """One human frame (19, 3) world metres Z up, or None when nobody is in view, at time
-        ``t`` seconds (any rate: resampled to 60 fps).  Returns the dog frames completed."""
+        ``t`` seconds of the source's clock (any rate: resampled to FPS).  Returns the dog frames
+        completed."""
         if self._last_t is None:
             self.h.append(None if pos is None else np.asarray(pos, dtype=np.float64))
             self._first_t = t
@@ -119,7 +141,11 @@ class TransferStream:
     def _t0(self) -> float:
         return self._first_t
 
-    def flush(self) -> list[DogMotion]:
+    def time_of(self, frame: int) -> float:
+        """Source-clock time (s) of dog / human frame ``frame`` (frame 0 = the first input)."""
+        return self._first_t + frame / FPS
+
+    def flush(self) -> list[DogChunk]:
         """Finish: hold the last human frame to complete the final window."""
         out = []
         n_real = len(self.h)
@@ -139,14 +165,15 @@ class TransferStream:
         return postprocess(m.slice(0, min(n, m.n_frames)), self.smooth and post, self.footlock and post)
 
     # ---- windows ---------------------------------------------------------------------------
-    def _generate_ready(self) -> list[DogMotion]:
+    def _generate_ready(self) -> list[DogChunk]:
         out = []
         while len(self.h) >= self.ro.n_frames - CONTEXT + WINDOW:
-            s = self.ro.n_frames - CONTEXT
-            req = self._request(s)
+            first = self.ro.n_frames
+            req = self._request(first - CONTEXT)
             t0 = time.perf_counter()
-            out.append(self.ro.step(req))
+            new = self.ro.step(req)
             self.window_ms.append(1000 * (time.perf_counter() - t0))
+            out.append(DogChunk(new, first, self.time_of(first), tuple(self.modes[first:first + new.n_frames])))
         return out
 
     def _human_array(self, n: int) -> np.ndarray | None:
@@ -183,13 +210,13 @@ class TransferStream:
             m = self._range_mode(i) or m
             if self.h[i] is None:
                 m = self.modes[-1] if self.modes else "walk"
-            self.modes.append(m)
+            self.modes.append(Mode(m))
             if self.auto.took_off is not None and self.whole is None:
                 # a jump is recognised some frames after take-off: frames since then that are
                 # not generated yet jump too, so the dog leaves the floor with the human
                 for j in range(max(self.auto.took_off, self.ro.n_frames), i):
-                    if self.modes[j].split("+")[0] in ("walk", "run") and self._range_mode(j) is None:
-                        self.modes[j] = "jump" + self.modes[j][len(self.modes[j].split("+")[0]):]
+                    if self.modes[j].is_gait and self._range_mode(j) is None:
+                        self.modes[j] = self.modes[j].with_base("jump")
                 self.auto.took_off = None
 
     def _range_mode(self, i: int) -> str | None:
@@ -216,7 +243,7 @@ class TransferStream:
         human = self._human_array(s + WINDOW)
         if human is None:  # nobody seen yet: stay put, look ahead
             while len(self.modes) < s + WINDOW:
-                self.modes.append("idle")
+                self.modes.append(Mode("idle"))
             return WindowRequest(ctx.positions, ctx.rotations, ctx.contacts,
                                  target_xy=ctx.positions[-1, DOG.root, :2],
                                  target_heading=float(root_heading(ctx.rotations[-1, DOG.root])))

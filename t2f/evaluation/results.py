@@ -1,12 +1,9 @@
-"""Write docs/RESULTS.md from the JSON files `make report` produced (nothing is typed by hand).
-
-usage: python -m sim.results [--dir docs/results] [-o docs/RESULTS.md]
+"""The results page (docs/RESULTS.md) from the JSON files `make report` produced, so no figure
+on it is typed by hand.  ``t2f-eval results`` writes it.
 """
 from __future__ import annotations
 
-import argparse
 import json
-import sys
 from pathlib import Path
 
 from t2f.data import SHARED_DIR
@@ -70,13 +67,13 @@ def reconstruct_section(r) -> list[str]:
     return out
 
 
-def transfer_section(t) -> list[str]:
+def transfer_section(t, d: Path) -> list[str]:
     if not t:
         return []
     rows = t["rows"]
     ok = sum(r["check_passed"] is True for r in rows)
     n = sum(r["check_passed"] is not None for r in rows)
-    md = Path(__file__).resolve().parents[1] / "docs" / "results" / "transfer.md"
+    md = d / "transfer.md"
     out = [f"## Human -> dog on every human clip (`t2f-eval transfer`, auto mode): {ok} of {n} behaviour checks pass", ""]
     out += md.read_text().splitlines() if md.is_file() else []
     out += ["", "Plots (top view, heights with mode bands, paw contacts):", "",
@@ -147,31 +144,21 @@ def live_section(d: Path) -> list[str]:
                   "![preview](img/live_preview.png)", "![sofa](img/live_preview_sofa.png)", ""]
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m sim.results", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--dir", default="docs/results")
-    ap.add_argument("-o", "--output", default="docs/RESULTS.md")
-    a = ap.parse_args(argv)
-    d = Path(a.dir)
+def results_page(d: Path) -> str:
+    """The whole markdown page from the JSON files in ``d`` (sections with no file are left out)."""
     lines = ["# Two2Four kit: measured results", "",
              "Every figure below was produced on this project's 2-core CPU machine by `make report` and",
-             "`make bench`; this page is written from their JSON files by `python -m sim.results`.", ""]
+             "`make bench`; this page is written from their JSON files by `t2f-eval results`.", ""]
     lines += data_section(_load(d, "data_stats.json"))
     lines += human_section()
     lines += ["## Training", "", "See [the model card](../t2f/checkpoints/MODEL_CARD.md) and its loss curves:", "",
               "![stage 1](../t2f/checkpoints/trajectory_loss.png) ![stage 2](../t2f/checkpoints/fullbody_loss.png)", ""]
     lines += reconstruct_section(_load(d, "reconstruct.json"))
-    lines += transfer_section(_load(d, "transfer.json"))
+    lines += transfer_section(_load(d, "transfer.json"), d)
     lines += table3_section(_load(d, "table3.json"))
     lines += bench_section(_load(d, "bench_generator.json"), _load(d, "bench_live.json"))
     if _load(d, "bench_live_litert.json"):
         lines += bench_section(None, _load(d, "bench_live_litert.json"))
     lines += live_section(d)
     lines += ["## MuJoCo dog", "", "See [sim_report.md](sim_report.md) (retargeting, plausibility, broken motions).", ""]
-    Path(a.output).write_text("\n".join(lines) + "\n")
-    print(f"wrote {a.output}")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    return "\n".join(lines) + "\n"

@@ -1,6 +1,6 @@
 """Live-pipeline benchmark: does t2f-live keep up with a 30 fps camera on this machine?
 
-usage: python -m sim.bench_live [--video ../shared/data/video/gvhmr_tennis.mp4] [--json FILE]
+usage: python -m sim.live.bench [--video ../shared/data/video/gvhmr_tennis.mp4] [--json FILE]
                                 [--pose-runtime cv2|litert]
 
 Two runs of the real pipeline on a shared video (BlazePose -> 3D human -> both diffusion
@@ -16,21 +16,21 @@ import sys
 import tempfile
 from pathlib import Path
 
-from t2f.cli import doc_parser, fail, write_json
+from capture.cliutil import doc_parser, fail, write_json
 from t2f.data import SHARED_DIR
 
 DEFAULT_VIDEO = SHARED_DIR / "data" / "video" / "gvhmr_tennis.mp4"
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = doc_parser("python -m sim.bench_live", __doc__)
+    ap = doc_parser("python -m sim.live.bench", __doc__)
     ap.add_argument("--video", default=str(DEFAULT_VIDEO))
     ap.add_argument("--json", default=None)
     ap.add_argument("--pose-runtime", default="cv2", choices=("cv2", "litert"))
     a = ap.parse_args(argv)
     if not Path(a.video).is_file():
         fail("bench_live", f"{a.video}: no such video (the shared videos live in ../shared/data/video)")
-    from sim.live import main as live
+    from sim.live.cli import main as live
     res = {}
     with tempfile.TemporaryDirectory() as d:
         for name, extra in (("fast", []), ("paced", ["--realtime"])):

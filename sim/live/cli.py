@@ -21,32 +21,7 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
-from t2f.cli import doc_parser, fail
-
-
-def capture_samples(source, estimator, record, fov, pipeline_ref):
-    """Capture steps -> HumanSample (3D human, preview image with landmarks)."""
-    import cv2
-
-    from capture.draw import draw_pose
-    from capture.human3d import HumanTracker
-    from capture.run import run_capture
-    from sim.pipeline import HumanSample
-    from sim.sinks import PREVIEW_H
-    tracker = HumanTracker()
-    want_preview = pipeline_ref.get("preview", False)
-    for step in run_capture(source, estimator, record=record, fov_deg=fov):
-        hf = tracker.update(step.result)
-        pos = hf.positions if hf.present and np.all(np.isfinite(hf.positions)) else None
-        img = None
-        if want_preview:
-            w, h = step.result.image_size
-            base = step.frame.image if step.frame.image is not None else np.full((h, w, 3), 40, np.uint8)
-            img = draw_pose(base, step.result.pose)
-            img = cv2.resize(img, (int(round(w * PREVIEW_H / h)), PREVIEW_H))
-        yield HumanSample(step.result.t_s, 0.0, pos, img, step.pose_ms)
+from capture.cliutil import doc_parser, fail, has_display
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -74,20 +49,24 @@ def main(argv: list[str] | None = None) -> int:
                     help="OpenCV threads for pose (default 1: one core for pose, one for generation)")
     ap.add_argument("--no-footlock", action="store_true", help="BVH without paw pinning (t2f.footlock)")
     ap.add_argument("--no-smooth", action="store_true", help="BVH without temporal smoothing (t2f.smooth)")
+    ap.add_argument("--no-physics", action="store_true",
+                    help="the paper's plain sampler, without physics guidance (t2f.physics)")
     ap.add_argument("--quiet", action="store_true", help="no status line")
     a = ap.parse_args(argv)
 
+    import cv2
     import torch
     from tqdm import tqdm
 
+    from capture.run import human_samples
     from capture.sources import SourceError, open_source
     from capture.types import Intrinsics, IntrinsicsError
-    from sim.pipeline import Pipeline
-    from sim.sinks import BvhSink, RigSink, StatsSink, VideoSink, ViewerSink, has_display
+    from sim.live.contract import LiveMeta
+    from sim.live.pipeline import Pipeline
+    from sim.live.sinks import BvhSink, RigSink, StatsSink, VideoSink, ViewerSink
     from t2f.generator import Generator
     from t2f.transfer.modes import parse_mode_spec
     from t2f.transfer.stream import TransferStream
-    import cv2
     torch.set_num_threads(a.threads)
     cv2.setNumThreads(a.pose_threads)
 
@@ -99,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
         k = Intrinsics.load(a.intrinsics) if a.intrinsics else None
         source = open_source(a.source, intrinsics=k)
         source.open()
-        gen = Generator(steps=a.steps)
+        gen = Generator(steps=a.steps, physics=not a.no_physics)
     except (SourceError, IntrinsicsError, ValueError, FileNotFoundError, RuntimeError) as e:
         fail("t2f-live", str(e).splitlines()[0])
     estimator = None
@@ -119,12 +98,12 @@ def main(argv: list[str] | None = None) -> int:
         a.bvh = f"{stem}_dog.bvh"
         print(f"t2f-live: no output given; writing the dog motion to {a.bvh} "
               "(choose with --bvh, --video, --rig, --viewer)", file=sys.stderr)
-    sinks, ref = [], {"preview": bool(a.video)}
+    sinks = []
     try:
         if a.bvh:
             sinks.append(BvhSink(a.bvh))
         if a.video:
-            sinks.append(VideoSink(a.video, fps=source.fps or 30.0, drop=is_camera))
+            sinks.append(VideoSink(a.video))
         if a.rig:
             sinks.append(RigSink(a.rig, a.port, a.protocol))
         if a.viewer:
@@ -133,16 +112,21 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 print("t2f-live: no display for --viewer; use --video OUT.mp4 for an offscreen preview",
                       file=sys.stderr)
+        extra = {"source": a.source, "mode_arg": a.mode, "seed": a.seed, "pose_runtime": a.pose_runtime,
+                 "realtime_paced": a.realtime, "threads": a.threads}
+        if a.json:
+            sinks.append(StatsSink(a.json, extra))     # last: it holds the other sinks' reports
+        stream = TransferStream(gen, mode=a.mode, seed=a.seed, footlock=not a.no_footlock,
+                                smooth=not a.no_smooth)
+        samples = human_samples(source, estimator, a.record, a.fov,
+                                preview_h=VideoSink.HEIGHT if a.video else None)
+        meta = LiveMeta(a.source, source.fps or 30.0, is_camera)
+        pipe = Pipeline(samples, stream, sinks, meta, realtime=a.realtime or is_camera)
+        pipe.open()
     except Exception as e:  # a sink that cannot start (GL, rig file) is a set-up error
         source.close()
         fail("t2f-live", f"{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}")
-    extra = {"source": a.source, "mode_arg": a.mode, "seed": a.seed, "pose_runtime": a.pose_runtime,
-             "realtime_paced": a.realtime, "threads": a.threads}
-    if a.json:
-        sinks.append(StatsSink(a.json, extra))
 
-    stream = TransferStream(gen, mode=a.mode, seed=a.seed, footlock=not a.no_footlock,
-                            smooth=not a.no_smooth)
     total = getattr(source, "frame_count", 0) or None
     bar = tqdm(total=total, desc="t2f-live", unit="frame", disable=a.quiet, dynamic_ncols=True)
 
@@ -150,8 +134,7 @@ def main(argv: list[str] | None = None) -> int:
         bar.set_postfix(fields, refresh=False)
         bar.update(st.frames - bar.n)          # tqdm redraws at most 10 times a second
 
-    pipe = Pipeline(capture_samples(source, estimator, a.record, a.fov, ref), stream, sinks,
-                    drop=is_camera, realtime=a.realtime or is_camera, fps=source.fps or 30.0, status=status)
+    pipe.status = status
     signal.signal(signal.SIGINT, lambda *_: pipe.stop())
     signal.signal(signal.SIGTERM, lambda *_: pipe.stop())
     t0 = time.perf_counter()
@@ -166,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
     if st.person_frames == 0:
         print("t2f-live: no person in view in the whole input; the dog stood idle", file=sys.stderr)
     print(f"{s['frames']} frames ({s['seconds']:.1f} s) in {time.perf_counter() - t0:.1f} s: realtime factor "
-          f"{s['realtime_factor']:.2f}, latency p50 {s['latency_s_p50'] or 0:.2f} s, pose {s['pose_ms_p50'] or 0:.0f} ms, "
+          f"{s['realtime_factor'] or 0:.2f}, latency p50 {s['latency_s_p50'] or 0:.2f} s, pose {s['pose_ms_p50'] or 0:.0f} ms, "
           f"generation {s['gen_ms_p50'] or 0:.0f} ms/window, dropped {s['dropped_frames']}")
     outs = [x for x in (a.bvh, a.video, a.json, a.record) if x]
     if outs:

@@ -11,13 +11,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from t2f.convention import FPS
 from t2f.dogmotion import DogMotion
 from t2f.features import CONTEXT, WINDOW
-from t2f.transfer.stream import postprocess
 from t2f.generator import Generator, WindowRequest
 from t2f.metrics import foot_sliding, is_finite, window_target_errors
 from t2f.rollout import run
 from t2f.skeleton import DOG
+from t2f.transfer.stream import postprocess
 
 
 @dataclass
@@ -41,7 +42,7 @@ def reconstruct_clip(gen: Generator, gt: DogMotion, seconds: float = 10.0, seed:
                      footlock: bool = True, smooth: bool = True) -> tuple[DogMotion, dict]:
     """Roll out ``seconds`` of the clip; metrics of the post-processed output (as the kit
     ships it unless told otherwise), with the raw model output's foot sliding beside them."""
-    n = min(gt.n_frames, int(round(seconds * 60)) + CONTEXT)
+    n = min(gt.n_frames, int(round(seconds * FPS)) + CONTEXT)
     raw = run(gen, GroundTruthDriver(gt, n), gt.slice(0, CONTEXT), seed=seed)
     out = postprocess(raw, smooth, footlock)
     f = out.n_frames
@@ -50,7 +51,7 @@ def reconstruct_clip(gen: Generator, gt: DogMotion, seconds: float = 10.0, seed:
     d, h = window_target_errors(out, gt.positions[lasts, DOG.root, :2], gt.heading()[lasts], lasts)
     ref = gt.slice(0, f)
     return out, {
-        "frames": int(f), "seconds": f / 60.0, "finite": is_finite(out),
+        "frames": int(f), "seconds": f / FPS, "finite": is_finite(out),
         "root_error_cm": (100 * d).tolist(), "heading_error_deg": h.tolist(),
         "root_error_cm_median": float(np.median(100 * d)),
         "heading_error_deg_median": float(np.median(h)),

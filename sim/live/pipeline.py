@@ -1,0 +1,265 @@
+"""The live pipeline: capture -> pose -> 3D human -> transfer -> sinks, one thread a stage.
+
+Stages talk through bounded queues.  Policy per source: a live camera *drops* the oldest
+waiting frame when pose estimation falls behind (the dog follows the newest pose; drops are
+counted); a file or a recorded session *waits* (every frame is used, nothing is lost).  Memory
+never grows: the preview keeps at most PREVIEW_BUFFER_S of camera frames while the dog, 0.5 s
+behind by design, catches up.
+
+One clock: every time here is the source's own (HumanSample.t_s).  The dog chunks carry their
+start time on it (t2f.transfer.stream.DogChunk), so a camera image is paired with the dog
+frame of the same instant and a latency is the wall time between a human frame being read and
+the dog frame of its instant being generated.
+"""
+from __future__ import annotations
+
+import bisect
+import dataclasses
+import queue
+import sys
+import threading
+import time
+from collections import deque
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from capture.types import HumanSample
+from sim.live.contract import DogChunk, LiveMeta, LiveResult, PreviewFrame, Sink
+from t2f.convention import FPS
+from t2f.transfer.stream import TransferStream
+
+PREVIEW_BUFFER_S = 2.0
+QUEUE_FRAMES = 8
+#: the status line's medians are over this much of the latest input
+STATUS_WINDOW_S = 1.0
+_STOP = object()
+
+
+@dataclass
+class Stats:
+    frames: int = 0
+    person_frames: int = 0
+    dropped_frames: int = 0
+    dog_frames: int = 0
+    pose_ms: list = field(default_factory=list)
+    gen_ms: list = field(default_factory=list)
+    latency_s: list = field(default_factory=list)
+    t_first_wall: float | None = None
+    t_last_wall: float = 0.0
+    t_first_s: float | None = None          # source clock of the first and the last sample
+    t_last_s: float = 0.0
+
+    @property
+    def media_s(self) -> float:
+        """Duration of the input on its own clock: first to last sample, plus one frame."""
+        if self.t_first_s is None:
+            return 0.0
+        span = self.t_last_s - self.t_first_s
+        return span * self.frames / (self.frames - 1) if self.frames > 1 else 0.0
+
+    def summary(self) -> dict:
+        def p(x, q):
+            return float(np.percentile(x, q)) if len(x) else None
+        wall = max(self.t_last_wall - (self.t_first_wall or self.t_last_wall), 1e-9)
+        media = self.media_s
+        return {
+            "frames": self.frames, "dog_frames": self.dog_frames, "seconds": media,
+            "wall_s": wall, "realtime_factor": media / wall if self.frames else None,
+            "input_fps": self.frames / media if media > 0 else None,
+            "latency_s_p50": p(self.latency_s, 50), "latency_s_p95": p(self.latency_s, 95),
+            "pose_ms_p50": p(self.pose_ms, 50), "pose_ms_p95": p(self.pose_ms, 95),
+            "gen_ms_p50": p(self.gen_ms, 50), "gen_ms_p95": p(self.gen_ms, 95),
+            "dropped_frames": self.dropped_frames,
+            "person_fraction": self.person_frames / max(self.frames, 1),
+        }
+
+
+class Pipeline:
+    """Wire HumanSamples to a TransferStream and a list of sinks.  ``open()`` opens the sinks (a
+    sink that cannot start is a set-up error, raised there); ``run()`` blocks until the source
+    ends or ``stop()`` is called (Ctrl-C), then closes every sink, however the run ended."""
+
+    def __init__(self, samples: Iterator[HumanSample], stream: TransferStream, sinks: list[Sink],
+                 meta: LiveMeta, realtime: bool, status=None):
+        self.samples, self.stream, self.sinks, self.meta = samples, stream, sinks, meta
+        self.drop, self.realtime = meta.is_camera, realtime
+        self.q_cap: queue.Queue = queue.Queue(maxsize=QUEUE_FRAMES)
+        self.stats = Stats()
+        self.stop_event = threading.Event()
+        self.status = status
+        self.error: BaseException | None = None
+        self.chunks: list[DogChunk] = []
+        self._chunk_t0: list[float] = []
+        self._previews: deque = deque()            # (t_s, image) waiting for their dog frame
+        self._walls: deque = deque()               # (t_s, wall) of samples whose dog frame is not out yet
+        self._opened: list[Sink] = []
+
+    def stop(self) -> None:
+        self.stop_event.set()
+
+    def open(self) -> None:
+        for sink in self.sinks:
+            try:
+                sink.open(self.meta)
+            except BaseException:
+                self._opened = []        # a set-up error: nothing ran, so nothing is written
+                raise
+            self._opened.append(sink)
+
+    # ---- stage 1: capture + pose + 3D human ------------------------------------------------
+    def _capture(self) -> None:
+        start = time.perf_counter()
+        t0 = None
+        try:
+            for s in self.samples:
+                if self.stop_event.is_set():
+                    break
+                if self.realtime:  # play a file as if it were a camera
+                    t0 = s.t_s if t0 is None else t0
+                    delay = (s.t_s - t0) - (time.perf_counter() - start)
+                    if delay > 0:
+                        time.sleep(delay)
+                # the frame was taken before its pose was estimated
+                item = (s, time.perf_counter() - s.pose_ms / 1000.0)
+                if self.drop:
+                    while True:
+                        try:
+                            self.q_cap.put_nowait(item)
+                            break
+                        except queue.Full:
+                            try:
+                                self.q_cap.get_nowait()
+                                self.stats.dropped_frames += 1
+                            except queue.Empty:
+                                pass
+                else:
+                    while not self.stop_event.is_set():
+                        try:
+                            self.q_cap.put(item, timeout=0.2)
+                            break
+                        except queue.Full:
+                            continue
+        except BaseException as e:  # surfaced by run()
+            self.error = e
+        finally:
+            self.q_cap.put(_STOP)
+
+    # ---- stage 2: transfer ------------------------------------------------------------------
+    def run(self) -> Stats:
+        if not self._opened and self.sinks:
+            self.open()
+        th = threading.Thread(target=self._capture, name="capture", daemon=True)
+        th.start()
+        try:
+            while True:
+                item = self.q_cap.get()
+                if item is _STOP:
+                    break
+                s, wall = item
+                self._take(s, wall)
+                n_before = len(self.stream.window_ms)
+                for chunk in self.stream.push(s.positions, s.t_s):
+                    self._emit(chunk)
+                self.stats.gen_ms += self.stream.window_ms[n_before:]
+                self._drain_previews(final=False)
+                self._status()
+                if self.stop_event.is_set():
+                    break
+            if not self.stop_event.is_set():
+                for chunk in self.stream.flush():
+                    self._emit(chunk)
+            self._drain_previews(final=True)
+        finally:
+            self.stop_event.set()
+            self.stats.t_last_wall = time.perf_counter()
+            th.join(timeout=5)
+            self._close_sinks(self._result())
+        if self.error is not None and not isinstance(self.error, KeyboardInterrupt):
+            raise self.error
+        return self.stats
+
+    def _take(self, s: HumanSample, wall: float) -> None:
+        st = self.stats
+        if st.t_first_wall is None:
+            st.t_first_wall, st.t_first_s = wall, s.t_s
+        st.frames += 1
+        st.person_frames += s.positions is not None
+        st.pose_ms.append(s.pose_ms)
+        st.t_last_s = s.t_s
+        self._walls.append((s.t_s, wall))
+        if s.image is not None:
+            self._previews.append((s.t_s, s.image))
+
+    def _emit(self, chunk: DogChunk) -> None:
+        now = time.perf_counter()
+        st = self.stats
+        self.chunks.append(chunk)
+        self._chunk_t0.append(chunk.t0_s)
+        st.dog_frames += chunk.n_frames
+        # latency of each dog frame: from the reading of the human frame of its instant
+        half = 0.5 / FPS
+        for k in range(chunk.n_frames):
+            t = chunk.t0_s + k / FPS
+            while len(self._walls) > 1 and self._walls[1][0] <= t + half:
+                self._walls.popleft()
+            if self._walls and abs(self._walls[0][0] - t) <= max(half, self._input_period()):
+                st.latency_s.append(now - self._walls[0][1])
+        for sink in self._opened:
+            sink.dog(chunk)
+
+    def _input_period(self) -> float:
+        st = self.stats
+        return (st.t_last_s - st.t_first_s) / (st.frames - 1) if st.frames > 1 else 1.0 / FPS
+
+    def _drain_previews(self, final: bool) -> None:
+        """Hand camera frames to the sinks once the dog frame of the same instant exists."""
+        dog_t = self.chunks[-1].t_end_s if self.chunks else -np.inf
+        while self._previews and (self._previews[0][0] <= dog_t or final
+                                  or self._previews[-1][0] - self._previews[0][0] > PREVIEW_BUFFER_S):
+            t, img = self._previews.popleft()
+            dog = self.dog_at(t)
+            if dog is None:
+                continue
+            frame = PreviewFrame(t, img, *dog)
+            for sink in self._opened:
+                sink.preview(frame)
+
+    def dog_at(self, t: float) -> tuple[np.ndarray, str] | None:
+        """(27, 3) dog positions and the mode at source time t (the nearest generated frame),
+        None before anything is generated."""
+        if not self.chunks:
+            return None
+        k = max(bisect.bisect_right(self._chunk_t0, t + 0.5 / FPS) - 1, 0)
+        c = self.chunks[k]
+        i = int(np.clip(round((t - c.t0_s) * FPS), 0, c.n_frames - 1))
+        return c.motion.positions[i], c.modes[i]
+
+    def _result(self) -> LiveResult:
+        return LiveResult(self.stream.motion(), tuple(self.stream.modes), self.stats.summary())
+
+    def _close_sinks(self, result: LiveResult) -> None:
+        """Close every opened sink once, in order, each seeing the reports of those before it;
+        one that fails is reported and the others still close (nothing else is lost)."""
+        reports: dict = {}
+        for sink in self._opened:
+            try:
+                reports.update(sink.close(dataclasses.replace(result, reports=dict(reports))) or {})
+            except Exception as e:
+                print(f"t2f-live: {type(sink).__name__} failed while closing: {type(e).__name__}: {e}",
+                      file=sys.stderr)
+        self._opened = []
+
+    def _status(self) -> None:
+        if self.status is None:
+            return
+        st = self.stats
+        n = max(1, int(round(STATUS_WINDOW_S / max(self._input_period(), 1e-3))))
+        self.status(st, {
+            "fps": f"{st.frames / max(time.perf_counter() - (st.t_first_wall or time.perf_counter()), 1e-3):.1f}",
+            "pose": f"{np.median(st.pose_ms[-n:]):.0f}ms" if st.pose_ms else "-",
+            "gen": f"{np.median(st.gen_ms[-5:]):.0f}ms" if st.gen_ms else "-",
+            "lat": f"{np.median(st.latency_s[-int(FPS * STATUS_WINDOW_S):]):.2f}s" if st.latency_s else "-",
+            "mode": self.chunks[-1].modes[-1] if self.chunks else "-",
+        })
