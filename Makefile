@@ -10,7 +10,7 @@ export OMP_NUM_THREADS ?= 1
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: install test demo demo-data bench report clean
+.PHONY: install test demo demo-data bench report sheets clean
 
 install: $(STAMP)
 
@@ -49,7 +49,7 @@ clean:
 # every measured figure of docs/RESULTS.md (needs ../shared; ~30 min on 2 cores)
 SHARED ?= ../shared
 R := docs/results
-report: install
+report: install sheets
 	mkdir -p docs/img $(R) $(OUT)
 	$(BIN)/t2f-data stats --json $(R)/data_stats.json --plot docs/img/data_stats.png
 	$(BIN)/t2f-data spikes $(SHARED)/data/mann/D1_053_KAN01_002.bvh --plot docs/img/spikes_D1_053_KAN01_002.png
@@ -66,3 +66,37 @@ report: install
 	    --video $(OUT)/live_$$v.mp4 --json $(R)/live_$$v.json || exit 1; done
 	$(BIN)/python -c "import cv2; c = cv2.VideoCapture('$(OUT)/live_gvhmr_tennis.mp4'); c.set(1, 140); ok, f = c.read(); cv2.imwrite('docs/img/live_preview.png', f); c = cv2.VideoCapture('$(OUT)/live_fall_sit.mp4'); c.set(1, int(c.get(7) * 0.62)); ok, f = c.read(); cv2.imwrite('docs/img/live_preview_sofa.png', f)"
 	$(BIN)/t2f-eval results --dir $(R) -o docs/RESULTS.md
+
+# one contact sheet per behaviour (sim.sheet), rendered by MuJoCo -> docs/img/sheet_NAME.png
+# (issue 17: look at them before calling a behaviour done); ~6 min on 2 cores.  Clips from
+# $(SHARED)/data/human only (human_check is held out).  Why each clip:
+#   walk       Bandai straight walk, 9 s at a steady pace
+#   run        Bandai run, the longer of the two run clips (2.2 s)
+#   jump       CMU 02_04: stand, one jump, land (auto mode finds jump 0.9-2.5 s)
+#   sit        SAMP chair: walks up, sits ~15 s, stands up (auto mode finds sit 14-29 s)
+#   lie        CMU 01_08 starts and ends on the ground (pelvis ~4 cm) but auto mode never finds
+#              lie there, so those spans are forced to lie
+#   puppeteer  Bandai right-hand raise: the one one-hand clip (auto walk+puppeteer)
+#   both       Bandai both-hands raise (auto walk+puppeteer)
+#   look       the SAMP chair sit's seated span: head turns of -28..+33 deg (its README), front row
+, := ,
+H := $(SHARED)/data/human
+SHEET = $(BIN)/t2f-sim $(OUT)/sheet_$(1).bvh --sheet docs/img/sheet_$(2).png --modes $(OUT)/sheet_$(1).json --sheet-front $(3)
+RETARGET = $(BIN)/t2f-retarget $(H)/$(2) -o $(OUT)/sheet_$(1).bvh --json $(OUT)/sheet_$(1).json --threads 1 $(3)
+sheets: install
+	mkdir -p docs/img $(OUT)
+	$(call RETARGET,walk,walk_straight/dataset-2_walk_normal_001.bvh)
+	$(call SHEET,walk,walk)
+	$(call RETARGET,run,run/dataset-2_run_normal_001.bvh)
+	$(call SHEET,run,run)
+	$(call RETARGET,jump,jump/002_04.bvh)
+	$(call SHEET,jump,jump,--sheet-start 0.5 --sheet-end 3)
+	$(call RETARGET,sit,sit_chair/samp_chair_mo_full.npz)
+	$(call SHEET,sit,sit,--sheet-start 10 --sheet-end 32)
+	$(call SHEET,sit,look,--sheet-start 15 --sheet-end 29)
+	$(call RETARGET,lie,sit_partial_playground/001_08.bvh,--mode 0:3.5=lie$(,)19.4:21.8=lie)
+	$(call SHEET,lie,lie,--sheet-start 0 --sheet-end 5)
+	$(call RETARGET,puppeteer,arm_raise_wave/dataset-2_raise-up-right-hand_normal_001.bvh)
+	$(call SHEET,puppeteer,puppeteer)
+	$(call RETARGET,both,arm_raise_wave/dataset-2_raise-up-both-hands_normal_001.bvh)
+	$(call SHEET,both,both)

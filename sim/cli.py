@@ -6,6 +6,9 @@ usage:
   t2f-sim DOG.bvh --viewer                     # interactive viewer, real time (needs a display)
   t2f-sim DOG.bvh --report REPORT.json --plot PLOT.png
   t2f-sim DOG.bvh --start 600 --frames 300 --naive --video naive.mp4
+  t2f-sim DOG.bvh --sheet sheet.png            # contact sheet: 8 frames over the clip (no report)
+  t2f-sim DOG.bvh --sheet sit.png --sheet-frames 6 --sheet-start 12 --sheet-end 20
+          --sheet-front --modes METRICS.json   # a span, side + front rows, t2f-retarget's modes
 
 DOG.bvh is a MANN-skeleton BVH (a MANN clip, or the generator's output).  It is retargeted
 onto dm_control's dog with mink (scale from limb lengths, per-paw ground calibration, posture
@@ -13,6 +16,9 @@ regularisation, joint limits, floor).  The report holds every plausibility numbe
 penetration, non-paw floor contact, self-collisions, paw sliding, contact-consistent inverse
 dynamics, a PD-tracking physics rollout) beside the same number over real MANN motion, with a
 status per number: ok, warn (worse than 95 % of real windows) or fail (worse than all).
+A contact sheet (--sheet, sim.sheet) is one PNG of N MuJoCo frames from the dog's side, each
+captioned with its time, mode and the lowest front / hind paw's height above the floor (red
+above 5 cm: a floating dog); with only --sheet, the slow report is skipped.
 Offscreen video needs EGL (Debian: apt-get install -y libegl1 libegl-mesa0 libgl1-mesa-dri).
 """
 from __future__ import annotations
@@ -53,6 +59,18 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--markers", action="store_true", help="draw the retarget targets in the video")
     ap.add_argument("--hq", action="store_true",
                     help="video with shadows and floor reflections (~4x slower on software GL)")
+    ap.add_argument("--sheet", type=Path, metavar="OUT.png",
+                    help="write a contact sheet (PNG): frames evenly spaced over the clip")
+    ap.add_argument("--sheet-frames", type=int, default=8, metavar="N",
+                    help="tiles in the sheet (default 8)")
+    ap.add_argument("--sheet-start", type=float, metavar="SEC",
+                    help="sheet span start, seconds of the clip (default: its start)")
+    ap.add_argument("--sheet-end", type=float, metavar="SEC",
+                    help="sheet span end, seconds of the clip (default: its end)")
+    ap.add_argument("--sheet-front", action="store_true",
+                    help="add a second row seen from the front")
+    ap.add_argument("--modes", type=Path, metavar="METRICS.json",
+                    help="caption the sheet with the modes of t2f-retarget --json METRICS.json")
     return ap
 
 
@@ -77,6 +95,9 @@ def run(args) -> dict | None:
     from sim.retarget import RetargetConfig, naive_config, retarget
 
     motion = _load(args)
+    if args.sheet and not (args.video or args.viewer or args.report or args.plot):
+        _sheet(args, motion)                     # retargets the sheet's span only
+        return None
     if args.viewer and not sim.has_display():
         from sim.render import RenderUnavailableError
         raise RenderUnavailableError("--viewer needs a display (DISPLAY / WAYLAND_DISPLAY "
@@ -94,11 +115,13 @@ def run(args) -> dict | None:
                         progress=lambda it: tqdm(it, desc="video", unit="frame", leave=False),
                         shadows_reflections=args.hq)
         print(f"{PROG}: wrote {args.video} ({n} frames)", file=sys.stderr)
+    if args.sheet:
+        _sheet(args, motion, rt.qpos, dog)
     result = None
-    if args.report or args.plot or not (args.video or args.viewer):
+    if args.report or args.plot or not (args.video or args.viewer or args.sheet):
+        from capture.cliutil import write_json
         from sim.reference import load_reference
         from sim.report import compare, evaluate, plot
-        from capture.cliutil import write_json
         ref = load_reference()
         ev = evaluate(motion, dog, config, rollout=not args.no_rollout, retargeted=rt)
         result = compare(ev.numbers, ref)
@@ -114,6 +137,20 @@ def run(args) -> dict | None:
         from sim.viewer import play
         play(rt.qpos, motion.fps, dog)
     return result
+
+
+def _sheet(args, motion, qpos=None, dog=None) -> None:
+    from sim.sheet import load_modes, write_sheet
+    t0 = args.start / motion.fps         # --start cut the clip; sheet times stay the clip's
+    shift = (lambda s: None if s is None else s - t0)
+    modes = load_modes(args.modes) if args.modes else None
+    sheet = write_sheet(args.sheet, motion, frames=args.sheet_frames,
+                        start_s=shift(args.sheet_start), end_s=shift(args.sheet_end),
+                        modes=modes, front=args.sheet_front, qpos=qpos, dog=dog,
+                        time_offset_s=t0, title=args.bvh.name)
+    w, h = sheet.size
+    print(f"{PROG}: wrote {args.sheet} ({sheet.columns} x {sheet.rows} tiles, {w}x{h} px)",
+          file=sys.stderr)
 
 
 def _terminate_as_interrupt(signum, frame) -> None:
@@ -132,10 +169,10 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _main(args) -> int:
-    from t2f.bvh import BvhError
     from sim.model import ModelNotFoundError
     from sim.reference import ReferenceMissingError
     from sim.render import RenderUnavailableError
+    from t2f.bvh import BvhError
     try:
         result = run(args)
     except KeyboardInterrupt:

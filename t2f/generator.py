@@ -16,10 +16,11 @@ import torch
 from t2f.convention import FPS
 from t2f.diffusion import DiffusionSchedule
 from t2f.dogmotion import DogMotion
-from t2f.features import (CONTACT_SLICE, CONTEXT, FULL_CH, N_JOINTS, STAGE1_CH, WINDOW, Normalizer,
+from t2f.features import (CONTACT_SLICE, CONTEXT, FULL_CH, JOINT_CH, N_JOINTS, STAGE1_CH, WINDOW, Normalizer,
                           from_window, pack, to_window, unpack, window_frame)
 from t2f.kinematics import fk_torch, global_to_local_rot
-from t2f.physics import PhysicsConfig, PhysicsGuide, RootReachGuide, flight_allowed, float_fraction, key_points
+from t2f.physics import (PhysicsConfig, PhysicsGuide, RootReachGuide, Target, flight_allowed, float_fraction,
+                         key_points)
 from t2f.rotations import yaw_matrix
 from t2f.skeleton import DOG
 from t2f.stages import FullBodyStage, TrajectoryStage
@@ -141,6 +142,8 @@ class Generator:
                 break
             self.retries += 1
         y = best
+        if self.physics is not None:
+            y = self._hold_hard_targets(y, req.inpaint, traj.norm)
 
         # ---- stage 2 conditions
         g2 = full.groups.slices
@@ -162,7 +165,8 @@ class Generator:
         if self.physics is None:
             x = self.sched.sample(denoise2, (1, WINDOW, FULL_CH), self.steps, gen, inp2, 1.0)
         else:
-            x = self._physical_sample(denoise2, traj.norm.denorm(y)[..., 2], allow, gen, inp2)
+            x = self._physical_sample(denoise2, traj.norm.denorm(y)[..., 2], allow, gen, inp2,
+                                      self._hard_target(req.inpaint))
         return self._to_world(x, origin, yaw)
 
     def _root_allowance(self, inpaint: Callable | None, norm: Normalizer) -> torch.Tensor:
@@ -176,8 +180,40 @@ class Generator:
             allow = torch.where(m[..., c] > 0, torch.maximum(allow, want), allow)
         return allow
 
+    @staticmethod
+    def _hold_hard_targets(y: torch.Tensor, targets: list, norm: Normalizer) -> torch.Tensor:
+        """Stage 1's sample with the hard targets' (``.guide``) channels set to their values: the
+        network is only told them through x_t, and its x0 drifts back (a lone 0.19 m paw lift
+        came out flat), while stage 2 follows the stage-1 trajectory it is conditioned on."""
+        for t in targets:
+            if t.stage == "trajectory" and getattr(t, "guide", False):
+                v, m = t(None)
+                y = torch.where(m > 0, norm.norm(v), y)
+        return y
+
+    @staticmethod
+    def _hard_target(targets: list) -> Target | None:
+        """The stage-1 targets that ask stage 2's guidance to hold them too (``.guide``): root
+        and front-paw heights from their stage-1 values, hind paws from their ``hind()`` when
+        they have one (see t2f.physics.Target)."""
+        mine = [t for t in targets if t.stage == "trajectory" and getattr(t, "guide", False)]
+        if not mine:
+            return None
+        z, m = torch.zeros(1, WINDOW, 5), torch.zeros(1, WINDOW, 5)
+        chans = (2, JOINT_CH + 2, 2 * JOINT_CH + 2)      # stage 1: root, left, right front paw z
+        for t in mine:
+            v, mask = t(None)
+            for k, c in enumerate(chans):
+                z[..., k] = torch.where(mask[..., c] > 0, v[..., c], z[..., k])
+                m[..., k] = torch.maximum(m[..., k], mask[..., c])
+            if hasattr(t, "hind"):
+                hz, hm = (torch.as_tensor(a, dtype=torch.float32)[None] for a in t.hind())
+                z[..., 3:] = torch.where(hm > 0, hz, z[..., 3:])
+                m[..., 3:] = torch.maximum(m[..., 3:], hm)
+        return Target(z, m)
+
     def _physical_sample(self, denoise: Callable, root_z: torch.Tensor, allow: torch.Tensor,
-                         gen: torch.Generator, inpaint: Callable | None) -> torch.Tensor:
+                         gen: torch.Generator, inpaint: Callable | None, target: Target | None = None) -> torch.Tensor:
         """Stage 2 with physics guidance; sampled again (fresh noise, at most
         ``resample_tries`` times) while too many new frames float off a jump; the best is kept."""
         cfg = self.physics
@@ -185,7 +221,7 @@ class Generator:
         best, best_f = None, np.inf
         for _ in range(1 + int(cfg.resample_tries)):
             x = self.sched.sample(denoise, (1, WINDOW, FULL_CH), self.steps, gen, inpaint, 1.0,
-                                  guide=PhysicsGuide(cfg, self.norm, flight_ok, self.steps))
+                                  guide=PhysicsGuide(cfg, self.norm, flight_ok, self.steps, target))
             paws = key_points(x, self.norm)[0]
             f = float(float_fraction(paws[:, CONTEXT:], flight_ok[:, CONTEXT:], cfg)[0])
             if f < best_f:

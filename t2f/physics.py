@@ -15,7 +15,12 @@ joint positions (metres, z up, floor at z = 0, 60 fps), batch first:
 * ``balance``: when the dog is slow (quasi-static) its centre of mass lies outside the support
   polygon of the paws in contact (it would topple);
 * ``flight``: while no paw touches the floor the root accelerates other than with gravity
-  (nothing can push it).
+  (nothing can push it);
+* ``target``: the root and front-paw heights the caller insists on (``Target``: a puppeteered
+  paw, a begging dog's root).  Stage 1 is told them by inpainting, but stage 2 only takes
+  them as a condition and, for a paw lifted alone, lets it back down (right-hand raise: a
+  0.19 m paw target came out at 0.03 m); here they meet the other terms, so a lifted paw and
+  three planted ones are asked for together.
 
 Stage 2 is conditioned on stage 1's root path and re-predicts it at every step, so a root that
 stage 1 put out of the hind legs' reach (e.g. 0.64-0.79 m while both human arms are up: the
@@ -52,9 +57,13 @@ class PhysicsConfig:
     contact_height_weight: float = 10.0  # m^2 of height above the margin of paws predicted in contact
     balance_weight: float = 3.0          # m^2 of centre of mass outside the support polygon, slow frames
     flight_weight: float = 1e-4         # (m/s^2)^2 of root acceleration other than gravity in the air
+    target_weight: float = 30.0          # m^2 off the caller's hard height targets (a lifted paw, begging)
     step: float = 1.0                    # fraction of the linearised penalty removed per guided step
     final_iters: int = 3                 # gradient steps on the last x0 estimate (it is the output)
+    backtracks: int = 4                  # a step that does not lower the penalty is halved this often
     start_frac: float = 0.8              # guidance acts on DDIM steps once this fraction is done
+    target_start_frac: float = 0.5       # ... and this early in a window with hard targets (a paw
+                                         # lift is a new pose of the leg, not a correction)
     max_delta: float = 1.0               # cap of one step's change per channel (normalised units)
     max_root_height_m: float = 0.50      # stage 1: hind paws reach the floor (walking root 0.47 m)
     root_step: float = 1.0               # stage 1: fraction of the excess height removed per step
@@ -82,7 +91,7 @@ class PhysicsConfig:
             raise ValueError(f"PhysicsConfig.step must be within (0, 1]; got {self.step}")
         if not 0.0 <= self.contact_p <= 1.0:
             raise ValueError(f"PhysicsConfig.contact_p must be within 0..1; got {self.contact_p}")
-        for name in ("resample_tries", "final_iters"):
+        for name in ("resample_tries", "final_iters", "backtracks"):
             if int(getattr(self, name)) != getattr(self, name):
                 raise ValueError(f"PhysicsConfig.{name} must be an integer; got {getattr(self, name)}")
 
@@ -192,8 +201,21 @@ def _outside_support(c: torch.Tensor, paws: torch.Tensor, on: torch.Tensor) -> t
     return out * (on.sum(-1) >= 3)
 
 
+@dataclass(frozen=True)
+class Target:
+    """Heights (B, T, 5) of [root, the 4 paws in DOG.paws order] in metres, imposed where
+    ``mask`` (B, T, 5) is 1: a lifted paw, and the paws that must stay planted meanwhile."""
+    z_m: torch.Tensor
+    mask: torch.Tensor
+
+    def error(self, paws: torch.Tensor, root: torch.Tensor) -> torch.Tensor:
+        """(B, T, 5) masked height error of the root and the paws."""
+        got = torch.cat([root[..., 2:3], paws[..., 2]], -1)
+        return (got - self.z_m) * self.mask
+
+
 def penalties(paws: torch.Tensor, root: torch.Tensor, com: torch.Tensor, contacts: torch.Tensor,
-              flight_ok: torch.Tensor, cfg: PhysicsConfig) -> dict[str, torch.Tensor]:
+              flight_ok: torch.Tensor, cfg: PhysicsConfig, target: Target | None = None) -> dict[str, torch.Tensor]:
     """Per-window penalties (B,) from the paw positions (B, T, 4, 3), root (B, T, 3) and centre
     of mass (B, T, 3) (see :func:`key_points`), predicted contacts (B, T, 4) and the frames
     where a ballistic flight is allowed (B, T).  Contacts and the flight mask select frames
@@ -219,14 +241,15 @@ def penalties(paws: torch.Tensor, root: torch.Tensor, com: torch.Tensor, contact
     acc = acc + torch.tensor([0.0, 0.0, G_M_S2])
     air = flight_ok[:, 3:-3] & (z.detach()[:, 3:-3].amin(-1) > cfg.floor_margin_m)
     flight = (air.float() * acc.square().sum(-1)).sum(1)
+    tgt = torch.zeros_like(slide) if target is None else target.error(paws, root).square().sum((1, 2))
     return {"slide": slide, "floor": floor, "float": flt, "contact_height": high, "balance": balance,
-            "flight": flight}
+            "flight": flight, "target": tgt}
 
 
 def total(p: dict[str, torch.Tensor], cfg: PhysicsConfig) -> torch.Tensor:
     return (cfg.slide_weight * p["slide"] + cfg.floor_weight * p["floor"] + cfg.float_weight * p["float"]
             + cfg.contact_height_weight * p["contact_height"] + cfg.balance_weight * p["balance"]
-            + cfg.flight_weight * p["flight"])
+            + cfg.flight_weight * p["flight"] + cfg.target_weight * p.get("target", 0.0))
 
 
 def float_fraction(paws: torch.Tensor, flight_ok: torch.Tensor, cfg: PhysicsConfig) -> torch.Tensor:
@@ -244,8 +267,9 @@ class PhysicsGuide:
     get the gradient; the predicted joint positions are moved with the FK positions so the
     next network evaluation sees a consistent pose."""
 
-    def __init__(self, cfg: PhysicsConfig, norm: Normalizer, flight_ok: torch.Tensor, n_steps: int):
-        self.cfg, self.norm, self.flight_ok = cfg, norm, flight_ok
+    def __init__(self, cfg: PhysicsConfig, norm: Normalizer, flight_ok: torch.Tensor, n_steps: int,
+                 target: Target | None = None):
+        self.cfg, self.norm, self.flight_ok, self.target = cfg, norm, flight_ok, target
         self.last = (n_steps - 1) / n_steps          # ``done`` at the last DDIM step
         self.calls = 0
         self.active: bool | None = None              # decided on the first x0 in reach
@@ -259,11 +283,13 @@ class PhysicsGuide:
         paws = key_points(x0_hat, self.norm)[0]
         low = paws[..., 2].amin(-1)
         tr = self.cfg.trigger_m
-        return bool(((low > self.cfg.floor_margin_m + tr) & ~self.flight_ok).any()
+        off = self.target is not None and bool((self.target.error(paws, key_points(x0_hat, self.norm)[1]).abs()
+                                                > self.cfg.floor_margin_m).any())
+        return bool(off or ((low > self.cfg.floor_margin_m + tr) & ~self.flight_ok).any()
                     or (paws[..., 2] < -self.cfg.floor_trigger_m).any())
 
     def __call__(self, x0_hat: torch.Tensor, done: float) -> torch.Tensor:
-        if done < self.cfg.start_frac:
+        if done < (self.cfg.start_frac if self.target is None else self.cfg.target_start_frac):
             return x0_hat
         if self.active is None:
             self.active = self.needed(x0_hat)
@@ -273,22 +299,44 @@ class PhysicsGuide:
             x0_hat = self._step(x0_hat)
         return x0_hat
 
+    def _autograd_target(self) -> Target | None:
+        """The target as ordinary tensors (the sampler runs in inference mode, whose tensors
+        autograd may not use); made once, on the first guided step."""
+        if self.target is None:
+            return None
+        if not hasattr(self, "_tgt"):
+            self._tgt = Target(self.target.z_m.clone(), self.target.mask.clone())
+        return self._tgt
+
+    def _loss(self, x: torch.Tensor) -> torch.Tensor:
+        paws, root, com = key_points(x, self.norm)
+        con = x[..., CONTACT_SLICE] * 0.5 + 0.5                   # the {-1, 1} contact normaliser
+        return total(penalties(paws, root, com, con, self.flight_ok, self.cfg, self._autograd_target()),
+                     self.cfg)                                     # (B,)
+
     def _step(self, x0_hat: torch.Tensor) -> torch.Tensor:
+        """One Polyak step, backtracked: FK is far from linear in the 6D rotations, and a full
+        step can raise the penalty it was sized to remove (measured: 11 -> 35 on a paw lift), so
+        the step is halved until the penalty drops, or none is taken."""
         with torch.inference_mode(False), torch.enable_grad():
             x = x0_hat.clone().requires_grad_(True)
-            paws, root, com = key_points(x, self.norm)
-            con = x0_hat[..., CONTACT_SLICE] * 0.5 + 0.5          # the {-1, 1} contact normaliser
-            loss = total(penalties(paws, root, com, con, self.flight_ok, self.cfg), self.cfg)  # (B,)
+            loss = self._loss(x)
             if not bool((loss > 0).any()):
                 return x0_hat
             (g,) = torch.autograd.grad(loss.sum(), x)
         self.calls += 1
-        g = g.detach()
-        alpha = self.cfg.step * loss.detach() / g.square().sum((1, 2)).clamp_min(1e-12)
+        g, loss = g.detach(), loss.detach()
+        alpha = self.cfg.step * loss / g.square().sum((1, 2)).clamp_min(1e-12)
         delta = -alpha[:, None, None] * g
         big = delta.abs().amax((1, 2), keepdim=True)      # scaled as a whole: the step stays smooth
         delta = delta * (self.cfg.max_delta / big.clamp_min(self.cfg.max_delta))
-        out = x0_hat + delta
+        for _ in range(self.cfg.backtracks + 1):
+            out = x0_hat + delta
+            if bool((self._loss(out) < loss).all()):
+                break
+            delta = delta * 0.5
+        else:
+            return x0_hat
         # keep the joint-position channels with the pose the rotations now give
         dp = (joint_positions(out, self.norm)[0] - joint_positions(x0_hat, self.norm)[0]).flatten(-2)
         out[..., _POS_IDX] = out[..., _POS_IDX] + dp[..., 3:] / self.norm.std[_POS_IDX]

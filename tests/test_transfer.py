@@ -119,7 +119,6 @@ def test_stream_matches_offline_and_resamples(tiny_ckpts):
 
 def test_stream_with_nobody_in_view_stays_put(tiny_ckpts):
     from t2f.generator import Generator
-    from t2f.skeleton import DOG
     from t2f.transfer.stream import TransferStream
     gen = Generator(tiny_ckpts / "trajectory.pt", tiny_ckpts / "fullbody.pt", steps=3)
     st = TransferStream(gen, seed=0)
@@ -218,4 +217,5 @@ def test_puppeteer_reads_hands_above_the_performers_own_feet():
         assert len(out) == 1 and out[0].active[2:, 1].all()              # the right paw is driven
         got.append(out[0].z)
     assert np.allclose(got[0], got[1])
-    assert 0.4 < got[0][-1, 1] < 1.0
+    from t2f.transfer.presets import STAND_PAW_MAX_M
+    assert got[0][-1, 1] == STAND_PAW_MAX_M            # lifted as far as a standing dog does

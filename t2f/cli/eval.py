@@ -7,6 +7,8 @@ usage:
   t2f-eval table [--clips DIR] [--json FILE] [--plot FILE] [--markdown FILE]
                  [--checkpoints DIR] [--max-clips N] [--seconds S]
   t2f-eval results [--dir docs/results] [-o docs/RESULTS.md]
+  t2f-eval fid DOG.bvh ...|DIR [--json FILE] [--markdown FILE] [--stride N] [--no-gt-fid]
+  t2f-eval plausibility DIR [--json FILE] [--markdown FILE] [--no-rollout] [--jobs N]
 
 reconstruct  drives the generator with conditions from the validation dog clips (target root
              xy and heading every window, head orientation every frame), rolls out
@@ -20,9 +22,16 @@ results      writes docs/RESULTS.md from the JSON files of make report (no figur
 table        the paper's Table 3 with gamma = 1: FID (features of our motion VAE) and foot
              sliding for GT validation, ours (reconstruct), the motion-matching baseline
              (retarget) and ours (retarget), on the human clips.
+fid          scores any dog BVHs (files or folders: generated, retargeted, live output) against
+             the MANN validation reference: FID, foot sliding, paw acceleration, floating, each
+             with its ratio to the ground truth (t2f.cli.score).
+plausibility runs every dog BVH of a folder through t2f-sim (one process per clip) and
+             tabulates verdicts, residual forces and floating (t2f.cli.score).
+`t2f-eval COMMAND --help` has each command's details and examples.
 """
 from __future__ import annotations
 
+import shlex
 import sys
 import time
 from pathlib import Path
@@ -31,8 +40,9 @@ import numpy as np
 
 from capture.cliutil import doc_parser, fail, save_figure, write_json
 from t2f.cli.args import add_generator_args
-from t2f.data import SHARED_DIR
+from t2f.cli.score import add_fid_parser, add_plausibility_parser
 from t2f.cli.table import add_table_parser
+from t2f.data import SHARED_DIR
 
 
 def cmd_reconstruct(a) -> int:
@@ -40,8 +50,8 @@ def cmd_reconstruct(a) -> int:
     from tqdm import tqdm
 
     from t2f.data.mann import load_dataset, validation_clips
-    from t2f.generator import Generator
     from t2f.evaluation.reconstruct import reconstruct_clip
+    from t2f.generator import Generator
     torch.set_num_threads(a.threads)
     try:
         gen = Generator.from_dir(a.checkpoints, steps=a.steps, physics=not a.no_physics)
@@ -106,8 +116,8 @@ def plot_paths(ds, outs, names, path: Path) -> None:
 def cmd_transfer(a) -> int:
     import torch
 
-    from t2f.generator import Generator
     from t2f.evaluation.transfer import markdown, transfer_table
+    from t2f.generator import Generator
     torch.set_num_threads(a.threads)
     root = Path(a.clips) if a.clips else SHARED_DIR / "data" / "human"
     if not root.is_dir():
@@ -164,7 +174,11 @@ def main(argv: list[str] | None = None) -> int:
     s.add_argument("--dir", default="docs/results", help="folder of result JSON files (default %(default)s)")
     s.add_argument("-o", "--output", default="docs/RESULTS.md", help="markdown page to write (default %(default)s)")
     s.set_defaults(fn=cmd_results)
+    add_fid_parser(sub)
+    add_plausibility_parser(sub)
+    argv = sys.argv[1:] if argv is None else list(argv)
     a = ap.parse_args(argv)
+    a.command_line = shlex.join(["t2f-eval", *argv])
     return a.fn(a)
 
 

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from t2f.dogmotion import root_heading
+from t2f.evaluation.floating import airborne, floating
 from t2f.skeleton import DOG
 from t2f.transfer.features import facing_yaw
 
@@ -31,6 +32,22 @@ def human_clips(root: Path) -> list[Path]:
 
 
 def behaviour_check(category: str, res, human) -> tuple[bool | None, str]:
+    """The category's own check, and for every clip the whole dog: no hovering (no stretch
+    off the floor longer than ballistics allows, at most 5 % of frames off it otherwise).
+    A paw raised high on a dog that floats is not a pass."""
+    ok, note = _category_check(category, res, human)
+    air = airborne(res.dog)
+    fl = floating(res.dog)
+    whole = f"off the floor {100 * fl['fraction']:.0f} % (hovering {100 * air['hover_fraction']:.0f} %)"
+    if not air["ok"]:
+        bad = max((r for r in air["stretches"] if not r["ok"]), key=lambda r: r["seconds"], default=None)
+        if bad is not None:
+            whole += f", {bad['seconds']:.2f} s up at {bad['start_s']:.1f} s (ballistic {bad['ballistic_s']:.2f} s)"
+        return False, f"{note}; {whole}"
+    return ok, f"{note}; {whole}"
+
+
+def _category_check(category: str, res, human) -> tuple[bool | None, str]:
     m, dog = res.metrics, res.dog
     if category in ("walk", "run"):
         tt, dt = m["target_travel_m"], m["dog_travel_m"]
@@ -49,8 +66,9 @@ def behaviour_check(category: str, res, human) -> tuple[bool | None, str]:
         rise = m["root_height_max_m"] - m["root_height_walk_m"]
         return rise >= 0.3, f"root rises {rise:.2f} m above walking height {m['root_height_walk_m']:.2f} m"
     if category == "arm_raise":
+        # a standing dog lifts a front paw 0.09 m (median) to 0.19 m (99th pct) in MANN
         p = m["front_paw_height_max_m"]
-        return p >= 0.15, f"front paw up to {p:.2f} m"
+        return p >= 0.10, f"front paw up to {p:.2f} m"
     if category == "walk_back":
         d = m["final_target_distance_m"]
         return bool(m["finite"] and d <= 1.0), f"finite {m['finite']}, ends {d:.2f} m from the target"

@@ -14,7 +14,8 @@ from t2f.convention import FPS
 from t2f.features import CONTEXT, WINDOW
 from t2f.transfer import targets
 from t2f.transfer.features import HumanFeatures
-from t2f.transfer.presets import JUMP_ARC_G, JUMP_EPS_M, JUMP_MIN_RISE_M, M_Q_WALK, STAND, Preset
+from t2f.transfer.presets import (JUMP_ARC_G, JUMP_EPS_M, JUMP_MAX_RISE_M, JUMP_MIN_RISE_M, M_Q_WALK, PAW_PIN_MAX_SPEED_M_S,
+                                  PAW_STANCE_M, STAND, Preset)
 
 ROOT_Z_RANGE_M = (0.04, 1.3)
 #: ground return: see inpaint_targets
@@ -26,9 +27,9 @@ JUMP_ARC_HUMAN_RISE_M = 0.08
 
 def jump_arc(feats: HumanFeatures, s: int, hm: list, jumping: np.ndarray,
              was_jump: Callable[[int], bool]) -> np.ndarray:
-    """(32,) the least root rise above walking height for the window's jump frames: a
-    dog-like arc (JUMP_ARC_G) whose peak is Table 1's map of the human's peak rise, at least
-    JUMP_MIN_RISE_M, at the human's peak but no sooner than half the arc after take-off.
+    """(32,) the root rise above walking height for the window's jump frames: a ballistic arc
+    (JUMP_ARC_G) from the human's take-off whose apex is Table 1's map of the human's peak rise
+    seen so far, within JUMP_MIN_RISE_M..JUMP_MAX_RISE_M.
     A human hop is far shorter than a dog's jump (0.2 s vs ~0.7 s in MANN); asked to follow
     the hop's own profile the model barely leaves the floor (CMU 131_03: 0.16 m).  One arc
     per run of jump frames, at the highest rise seen; none unless the human rose at least
@@ -49,9 +50,9 @@ def jump_arc(feats: HumanFeatures, s: int, hm: list, jumping: np.ndarray,
         if seen.max() < JUMP_ARC_HUMAN_RISE_M:    # e.g. --mode jump while the human walks
             k = b
             continue
-        height = max(hm[k].slope * float(seen.max()), JUMP_MIN_RISE_M)
+        height = float(np.clip(hm[k].slope * float(seen.max()), JUMP_MIN_RISE_M, JUMP_MAX_RISE_M))
         half = np.sqrt(2 * height / JUMP_ARC_G) * FPS          # frames from take-off to peak
-        peak = max(a + int(np.argmax(seen)), a + half)
+        peak = a + half         # ballistic from the take-off: up and down in 2 sqrt(2 H / g)
         t = (np.arange(s + k, s + b) - peak) / FPS
         arc[k:b] = np.maximum(height - 0.5 * JUMP_ARC_G * t ** 2, 0.0)
         k = b
@@ -74,8 +75,16 @@ def inpaint_targets(feats: HumanFeatures, presets: list[Preset], s: int, ctx_roo
         jumping = np.array([p.propagate_jump for p in presets])
         zh[jumping] = m_h + feats.jump_rise(sl)[jumping]      # in a jump: pelvis or feet
         z = np.array([h.dog_height(v, m_h) if h is not None else 0.0 for h, v in zip(hm, zh)])
+        grounded = np.zeros(WINDOW, dtype=bool)
         if jumping.any():
-            z[jumping] = np.maximum(z[jumping], M_Q_WALK + jump_arc(feats, s, hm, jumping, was_jump)[jumping])
+            # ballistic: the arc alone (its apex is the map of the human's peak rise), not the
+            # human's own profile scaled up, which would keep the dog up as long as the human
+            # but 1.9x as high, and no real dog flies like that
+            arc = jump_arc(feats, s, hm, jumping, was_jump)
+            z[jumping] = M_Q_WALK + arc[jumping]
+            # before take-off and after landing the jump stands on its four paws (stage 1 likes
+            # to rear after a jump: 002_04's front paws stayed 0.4-0.57 m up for a second)
+            grounded = act & jumping & (arc <= 0)
         z = np.clip(z, *ROOT_Z_RANGE_M)
         # ground return: MANN holds a minute of a dog standing on a raised platform (clip
         # D1_ex03_KAN02_006, root at 1.0-1.2 m), and the shipped stage 1 was trained on it, so
@@ -85,16 +94,55 @@ def inpaint_targets(feats: HumanFeatures, presets: list[Preset], s: int, ctx_roo
         # is asked for, it is imposed through every step until the dog is back down
         back = ctx_root_z > GROUND_RETURN_ABOVE_M and all(h is STAND for h in hm if h is not None)
         out.append(targets.RootHeight(z, act, tau=1.0 if back else None))
+        beg = act & np.array([h is not None and not h.upright and h.slope == 0 for h in hm])
+        # held, through stage 2 too: begging sits however stage 2 would like it (see PawMap),
+        # and a jump flies for the time its apex allows, no longer (stage 1 alone keeps the
+        # dog up for a second after landing: 002_04 floated 1.2 s for a 0.47 m rise)
+        hold = beg | (act & jumping)
+        if hold.any():
+            out.append(targets.RootHeight(z, hold, tau=1.0, guide=True))
         if back:   # as for jumps, the root alone is too weak: move the front paws with it
             out.append(targets.JumpPropagation(z, act, tau=1.0))
         jump = act & jumping & (z > M_Q_WALK + JUMP_EPS_M)
         if jump.any():
             out.append(targets.JumpPropagation(z, jump))   # the generator's tau, as the paper
-    pm = [p.puppeteer for p in presets]
+        if grounded.any():
+            out.append(targets.PawHeight(np.full((WINDOW, 2), PAW_STANCE_M), np.repeat(grounded[:, None], 2, 1),
+                                         tau=1.0, hind_planted=grounded, stance_m=PAW_STANCE_M))
+    pm = [p.puppeteer if n else None for p, n in zip(presets, new)]
     if any(p is not None for p in pm):
-        pmap = next(p for p in pm if p is not None)
-        zp = pmap.s * feats.hand_height()[sl] + pmap.b      # (32, 2) left, right
-        on = (zp > pmap.min_lift_m) & np.array([p is not None for p in pm])[:, None] & new[:, None]
+        speed = np.linalg.norm(np.gradient(feats.root_xy[sl], axis=0), axis=-1) * FPS
+        still = speed < PAW_PIN_MAX_SPEED_M_S
+        z, on = paw_targets(feats.hand_height()[sl], pm, still)
         if on.any():
-            out.append(targets.PawHeight(np.clip(zp, 0.0, 1.2), on, tau=pmap.tau))
+            tau = next(p for p in pm if p is not None).tau
+            # a paw in the air while the performer stands: the hind paws carry the dog
+            out.append(targets.PawHeight(z, on, tau=tau, hind_planted=on.any(axis=1) & still,
+                                         stance_m=PAW_STANCE_M))
     return out
+
+
+def paw_targets(hand_h: np.ndarray, maps: list, still: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Front-paw height targets (32, 2) and where they are imposed (32, 2 bool), left / right,
+    from the hands' heights above the feet (32, 2) and each frame's PawMap (None: no
+    puppeteering).  Standing (``one_paw``): the higher hand's paw alone, at most the map's
+    ``max_lift_m``, and while the performer stands ``still`` the other front paw is held on
+    the floor, so the dog stands on three paws and shifts its weight instead of lifting
+    itself whole; begging: both paws follow the hands."""
+    z = np.zeros((len(maps), 2))
+    on = np.zeros((len(maps), 2), dtype=bool)
+    for k, pmap in enumerate(maps):
+        if pmap is None:
+            continue
+        zp = pmap.s * hand_h[k] + pmap.b
+        if not (zp > pmap.min_lift_m).any():
+            continue
+        if pmap.one_paw:
+            hi = int(np.argmax(zp))
+            z[k, hi], on[k, hi] = min(zp[hi], pmap.max_lift_m), True
+            if still[k]:
+                z[k, 1 - hi], on[k, 1 - hi] = PAW_STANCE_M, True
+        else:
+            z[k] = np.clip(zp, PAW_STANCE_M, pmap.max_lift_m)
+            on[k] = True
+    return z, on

@@ -63,6 +63,7 @@ class AutoMode:
     def __init__(self, th: AutoThresholds = AutoThresholds(), fps: float = FPS):
         self.th, self.fps = th, fps
         self.mode, self.since, self.puppet, self.last_air = "walk", -10 ** 9, False, -10 ** 9
+        self.beg = False
         self.air_since: int | None = None
         self.low_since: int | None = None
         self.last_seated = -10 ** 9
@@ -72,7 +73,10 @@ class AutoMode:
         #: cleared by the caller, which may relabel the frames in between)
         self.took_off: int | None = None
 
-    def update(self, i: int, rel_z: float, feet_up: float, hand_over: float, speed: float) -> str:
+    def update(self, i: int, rel_z: float, feet_up: float, hand_over: float, speed: float,
+               both_hands_over: float = -np.inf) -> str:
+        """The mode of frame i.  ``hand_over``: the higher wrist above the shoulder line (m);
+        ``both_hands_over``: the lower one (both hands up, standing: the dog begs)."""
         th, t = self.th, i / self.fps
         dwell = (i - self.since) / self.fps >= th.min_dwell_s
         m = self.mode
@@ -127,6 +131,12 @@ class AutoMode:
             self.puppet = True
         elif self.puppet and hand_over < th.hand_exit_m:
             self.puppet = False
+        if not self.beg and both_hands_over > th.hand_enter_m:
+            self.beg = True
+        elif self.beg and both_hands_over < th.hand_exit_m:
+            self.beg = False
+        if self.beg and self.mode == "walk":
+            return "beg"
         return self.mode + ("+puppeteer" if self.puppet else "")
 
 
@@ -136,6 +146,7 @@ def signals(f: HumanFeatures, fps: float = FPS) -> dict[str, np.ndarray]:
         "rel_z": f.pelvis_z / max(f.standing_pelvis_z, 1e-3),
         "feet_up": f.foot_lift(),
         "hand_over": f.hand_z.max(axis=1) - f.shoulder_z,
+        "both_hands_over": f.hand_z.min(axis=1) - f.shoulder_z,
         "speed": _smooth(np.linalg.norm(v, axis=-1), int(0.5 * fps)),
     }
 
@@ -143,7 +154,7 @@ def signals(f: HumanFeatures, fps: float = FPS) -> dict[str, np.ndarray]:
 def auto_modes(f: HumanFeatures, fps: float = FPS, th: AutoThresholds = AutoThresholds()) -> list[str]:
     s = signals(f, fps)
     am = AutoMode(th, fps)
-    return [am.update(i, s["rel_z"][i], s["feet_up"][i], s["hand_over"][i], s["speed"][i])
+    return [am.update(i, s["rel_z"][i], s["feet_up"][i], s["hand_over"][i], s["speed"][i], s["both_hands_over"][i])
             for i in range(f.n_frames)]
 
 

@@ -28,14 +28,31 @@ JUMP_EPS_M = 0.05
 #: (Bandai, CMU) run at a median 3.02-3.72 m/s (3.37 m/s together): 2.96 / 3.37 = 0.88, so the
 #: dog canters where the human runs (with walk's 0.8 a 3.4 m/s run would ask for 2.7 m/s)
 RUN_GAMMA = 0.9
-#: a detected jump asks for a root rise of at least this above walking height.  Table 1's map
-#: gives a 0.14 m hop (CMU 131_03) 0.27 m; MANN's seven jumps rise 0.12-0.48 m.  The model
-#: reaches ~70 % of a short arc (measured on 131_03, seeds 0-2: 0.4 -> 0.30-0.32 m,
-#: 0.5 -> 0.35-0.37 m)
-JUMP_MIN_RISE_M = 0.5
-#: the dog's jump arc, rise(t) = H - g/2 (t - t_peak)^2 (m/s^2): MANN's jumps climb 0.40-0.48 m
-#: in 0.33-0.37 s (D1_057_KAN01_001, D1_ex04_KAN02_003), i.e. g ~ 7
-JUMP_ARC_G = 7.0
+#: a detected jump's root rise above walking height stays within MANN's: its seven jumps rise
+#: 0.12-0.48 m.  Table 1's map gives a 0.14 m hop (CMU 131_03) 0.27 m and a 0.4 m jump 0.77 m,
+#: which would fly 0.8 s; the root is held on its arc (t2f.transfer.heights), so the dog
+#: rises as high as asked
+JUMP_MIN_RISE_M = 0.3
+JUMP_MAX_RISE_M = 0.5
+#: the dog's jump arc, rise(t) = H - g/2 (t - t_peak)^2 (m/s^2): ballistic, so the flight time
+#: is the one its apex allows (2 sqrt(2 H / g): 0.64 s for 0.5 m).  MANN's root climbs 0.40-0.48 m
+#: in 0.33-0.37 s (D1_057_KAN01_001, D1_ex04_KAN02_003), a fit of g ~ 7, but that includes the
+#: push-off on the paws; in the air nothing but gravity acts
+JUMP_ARC_G = 9.81
+#: a front paw lifted while the other three stand: MANN's reach at most ~0.19 m (99th
+#: percentile over the 5,779 frames with one front paw up and three paws planted, root above
+#: 0.3 m); Table 1's map, made for rearing, asks a standing dog for 0.5 m and lifts it whole
+STAND_PAW_MAX_M = 0.19
+#: begging, both hands up: MANN's dogs with both front paws up sit (1,783 frames: root median
+#: 0.074 m, paws median 0.33 / 0.39 m, 90th percentile 0.61 / 0.67 m); rearing on the hind
+#: legs with the root up is rare there (109 frames, never over 0.5 s)
+BEG_ROOT_M = 0.075
+BEG_PAW_MAX_M = 0.6
+#: a planted front paw's End Site height (MANN stance: 0.019 / 0.022 m, sim/mann_reference.json)
+PAW_STANCE_M = 0.02
+#: a front paw is pinned while the other is lifted only when the human stands about this still
+#: (m/s): a walking performer's raised arm must not make the dog hop on three legs
+PAW_PIN_MAX_SPEED_M_S = 0.3
 
 
 @dataclass(frozen=True)
@@ -48,7 +65,7 @@ class HeightMap:
     @property
     def upright(self) -> bool:
         """A map that never asks for a root below walking height (walk, run, jump)."""
-        return self.big_m_q >= self.m_q
+        return self.big_m_q >= self.m_q >= M_Q_WALK
 
     @property
     def slope(self) -> float:
@@ -60,11 +77,19 @@ class HeightMap:
 
 @dataclass(frozen=True)
 class PawMap:
-    """Front-paw heights from hand heights, z_e = s * z_h + b (Table 1)."""
+    """Front-paw heights from hand heights, z_e = s * z_h + b (Table 1), within what a dog in
+    that pose does: standing (``one_paw``) the higher hand's paw alone lifts, at most
+    ``max_lift_m``, and the other front paw stays planted; begging both follow the hands."""
     s: float = PUPPET_S
     b: float = PUPPET_B
     min_lift_m: float = 0.06     # below this the paw is left to the model (it is on the floor)
     tau: float = 1.0             # impose during every step (see t2f.transfer.targets.PawHeight)
+    max_lift_m: float = STAND_PAW_MAX_M
+    one_paw: bool = True
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.min_lift_m < self.max_lift_m:
+            raise ValueError(f"PawMap needs 0 <= min_lift_m < max_lift_m; got {self.min_lift_m}, {self.max_lift_m}")
 
 
 @dataclass(frozen=True)
@@ -82,6 +107,8 @@ class Preset:
         """Combine: fields set in ``other`` override (walk + puppeteer + look)."""
         kw = {f: getattr(other, f) for f in ("gamma", "root_height", "puppeteer", "look")
               if getattr(other, f) is not None}
+        if self.puppeteer is not None:       # beg+puppeteer: begging keeps its own paw map
+            kw.pop("puppeteer", None)
         out = replace(self, name=f"{self.name}+{other.name}", **kw)
         return replace(out, propagate_jump=self.propagate_jump or other.propagate_jump)
 
@@ -98,11 +125,14 @@ JUMP = Preset("jump", gamma=1.5, root_height=HeightMap(M_Q_WALK, JUMP_M_Q, JUMP_
 SIT = Preset("sit", gamma=0.8, root_height=HeightMap(M_Q_WALK, DOG_SIT_ROOT_M, SIT_LIE_M_H - M_H_WALK), look=True)
 LIE = Preset("lie", gamma=0.8, root_height=HeightMap(M_Q_WALK, SIT_LIE_M_Q, HUMAN_GROUND_SIT_M - M_H_WALK), look=True)
 PUPPETEER = Preset("puppeteer", puppeteer=PawMap())
+#: both hands up: the dog sits and begs, front paws following the hands; it barely travels
+BEG = Preset("beg", gamma=0.2, root_height=HeightMap(BEG_ROOT_M, BEG_ROOT_M, 1.0),
+             puppeteer=PawMap(max_lift_m=BEG_PAW_MAX_M, one_paw=False), look=True)
 LOOK = Preset("look", look=True)
 NO_LOOK = Preset("nolook", look=False)
 
-PRESETS = {p.name: p for p in (WALK, RUN, JUMP, SIT, LIE, PUPPETEER, LOOK, NO_LOOK)}
-LOCOMOTION = ("walk", "run", "jump", "sit", "lie")
+PRESETS = {p.name: p for p in (WALK, RUN, JUMP, SIT, LIE, BEG, PUPPETEER, LOOK, NO_LOOK)}
+LOCOMOTION = ("walk", "run", "jump", "sit", "lie", "beg")
 #: the gaits: a take-off turns them into a jump, and they set the dog's walking height
 GAITS = ("walk", "run")
 

@@ -36,8 +36,11 @@ from t2f.transfer.modes import AutoMode, parse_mode_spec, signals
 from t2f.transfer.presets import Mode, Preset, parse_preset
 
 #: the dog is never asked to cover more than this per window (m/s): a target beyond it (a
-#: human walking backwards, a tracking jump) is pulled in, and the path catches up later
-MAX_TARGET_SPEED_M_S = 4.5
+#: human sprinting or walking backwards, a tracking jump) is pulled in, and the path catches
+#: up later.  The fastest gait in the data: MANN's root speed over 0.5 s is below 2.8 m/s 99 %
+#: of the time (p99.9 4.4 m/s); asked for more, the model skates (Bandai run at 3.2 m/s: paws
+#: sliding 0.62 m/s; at 2.7 m/s 0.56 m/s)
+MAX_TARGET_SPEED_M_S = 2.8
 #: the human features of a window are computed over this much of the latest input (s)
 HISTORY_S = 120.0
 #: nor to turn more than this per window (31 frames): in MANN, an upright dog turns at most
@@ -45,6 +48,9 @@ HISTORY_S = 120.0
 #: its hips by 100-186 deg (90th-99th), so stage 1 reads a larger turn as "lie down" (CMU
 #: 131_03: a -93 deg hop turn on the spot took the walking dog's root from 0.46 to 0.12 m)
 MAX_TURN_PER_WINDOW_DEG = 60.0
+#: the head's pitch on top of its neutral orientation stays within what MANN dogs do: the
+#: head (Head -> Head_End) points 80 deg down to 69 deg up (1st-99th percentile, median 2 deg)
+HEAD_PITCH_RANGE_RAD = (np.radians(-80.0 - 2.0), np.radians(69.0 - 2.0))
 #: while every preset of a window is upright (walk, run, jump) and the dog stands, stage 1 is
 #: resampled when its root falls below this (t2f.generator.WindowRequest.min_root_z): the 5th
 #: percentile of MANN's root height while moving at 0.3-9 m/s is 0.39-0.41 m
@@ -204,7 +210,7 @@ class TransferStream:
         o = self._o
         for i in range(len(self.modes), upto):
             m = self.auto.update(i, sig["rel_z"][i - o], sig["feet_up"][i - o], sig["hand_over"][i - o],
-                                 sig["speed"][i - o])
+                                 sig["speed"][i - o], sig["both_hands_over"][i - o])
             if self.whole is not None:
                 m = self.whole
             m = self._range_mode(i) or m
@@ -275,7 +281,7 @@ class TransferStream:
         look = presets[-1].look if self.look_override is None else self.look_override
         if look:
             yaw = feats.head_yaw[s_o:s_o + WINDOW] + self.dheading
-            pitch = feats.head_pitch[s_o:s_o + WINDOW]
+            pitch = np.clip(feats.head_pitch[s_o:s_o + WINDOW], *HEAD_PITCH_RANGE_RAD)
             req.head_rot = yaw_matrix(yaw) @ axis_angle_matrix("Y", -pitch) @ self.offset
         req.inpaint = inpaint_targets(feats, presets, s - self._o, float(ctx.positions[-1, DOG.root, 2]),
                                       lambda i: preset_for(self.modes[i + self._o]).propagate_jump)

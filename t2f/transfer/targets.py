@@ -28,6 +28,7 @@ class RootHeight:
     active: np.ndarray     # (32,) bool
     stage: str = "trajectory"
     tau: float | None = None   # None: the generator's tau
+    guide: bool = False        # stage 2's physics guidance holds it too (t2f.physics.Target)
 
     def __call__(self, x0_hat):
         v, m = _empty()
@@ -69,6 +70,16 @@ class PawHeight:
     active: np.ndarray     # (32, 2) bool
     stage: str = "trajectory"
     tau: float | None = None
+    guide: bool = True     # stage 2's physics guidance holds them too (t2f.physics.Target)
+    #: (32,) frames on which both hind paws stand (at ``stance_m``) meanwhile
+    hind_planted: np.ndarray | None = None
+    stance_m: float = 0.02
+
+    def hind(self) -> tuple[np.ndarray, np.ndarray]:
+        """Hind-paw heights (32, 2) and mask (32, 2) for stage 2's guidance."""
+        on = np.zeros((WINDOW, 2)) if self.hind_planted is None else np.repeat(
+            np.asarray(self.hind_planted, dtype=float)[:, None], 2, axis=1)
+        return np.full((WINDOW, 2), self.stance_m), on
 
     def __call__(self, x0_hat):
         v, m = _empty()

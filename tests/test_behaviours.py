@@ -1,0 +1,108 @@
+"""Behaviours a real dog can do, with the shipped model and physics on (issue 17).
+
+Each test retargets a real human clip of ../shared/data/human (the tuning set) and looks at
+the whole dog: which paws are on the floor, how long it is in the air, where its root is.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import FIXTURES, shared_path
+from t2f.evaluation.floating import G_M_S2, airborne, floating
+from t2f.skeleton import DOG
+
+FRONT_L, FRONT_R, HIND_L, HIND_R = range(4)
+
+
+@pytest.fixture(scope="module")
+def gen():
+    from t2f.generator import Generator
+    return Generator()
+
+
+def _retarget(gen, path, **kw):
+    from t2f.human import load_human
+    from t2f.transfer.retarget import retarget
+    return retarget(gen, load_human(path), seed=0, **kw)
+
+
+def _paws(res) -> np.ndarray:
+    return res.dog.positions[:, list(DOG.paws), 2]
+
+
+def test_one_hand_up_lifts_that_paw_on_three_planted_ones(gen):
+    res = _retarget(gen, shared_path("data", "human", "arm_raise_wave", "dataset-2_raise-up-right-hand_normal_001.bvh"))
+    z = _paws(res)
+    up = np.array([m.has("puppeteer") for m in res.stream.modes[:len(z)]])
+    assert up.sum() > 30
+    # the right hand is up: the right front paw lifts, more than the left, within a dog's reach
+    assert z[up, FRONT_R].max() >= 0.10
+    assert np.median(z[up, FRONT_R] - z[up, FRONT_L]) >= 0.05
+    assert z[up, FRONT_R].max() <= 0.25
+    # the other three carry the dog: hind paws on the floor, nothing hovers
+    assert np.median(z[up][:, [HIND_L, HIND_R]]) <= 0.03
+    assert floating(res.dog)["fraction"] <= 0.05 and airborne(res.dog)["ok"]
+
+
+def test_both_hands_up_make_the_dog_sit_and_beg(gen):
+    res = _retarget(gen, shared_path("data", "human", "arm_raise_wave", "dataset-2_raise-up-both-hands_normal_001.bvh"))
+    z, root = _paws(res), res.dog.positions[:, DOG.root, 2]
+    beg = np.array([m.base == "beg" for m in res.stream.modes[:len(z)]])
+    assert beg.sum() > 20
+    late = np.flatnonzero(beg)[len(np.flatnonzero(beg)) // 2:]       # once it has sat down
+    assert np.median(root[late]) <= 0.25                              # on its haunches, not rearing
+    assert np.median(z[late][:, [FRONT_L, FRONT_R]]) >= 0.15          # both front paws up
+    assert np.median(z[late][:, [HIND_L, HIND_R]]) <= 0.03            # weight over the hind paws
+    assert airborne(res.dog)["ok"]
+
+
+def test_a_jump_is_ballistic_and_lands_on_its_paws(gen):
+    res = _retarget(gen, shared_path("data", "human", "jump", "002_04.bvh"))
+    air = airborne(res.dog)
+    assert air["ok"], air["stretches"]
+    flight = max(air["stretches"], key=lambda r: r["seconds"])
+    assert flight["rise_m"] >= 0.3
+    # the root falls with gravity: fit z(t) = a t^2 + b t + c over the flight
+    a0 = int(round(flight["start_s"] * 60))
+    n = int(round(flight["seconds"] * 60))
+    t = np.arange(n) / 60.0
+    a = np.polyfit(t, res.dog.positions[a0:a0 + n, DOG.root, 2], 2)[0]
+    assert -2 * a == pytest.approx(G_M_S2, rel=0.25)
+    # take-off and landing on the paws: some paw on the floor just before and just after
+    z = _paws(res)
+    assert z[max(a0 - 12, 0):a0].min() <= 0.03 and z[a0 + n:a0 + n + 12].min() <= 0.03
+
+
+def test_a_sprint_is_capped_at_the_fastest_dog_gait(gen):
+    from t2f.transfer.stream import MAX_TARGET_SPEED_M_S
+    res = _retarget(gen, shared_path("data", "human", "run", "dataset-2_run_normal_001.bvh"))
+    xy = res.dog.positions[:, DOG.root, :2]
+    v = np.linalg.norm(np.diff(xy, axis=0), axis=-1) * 60
+    v = np.convolve(v, np.ones(30) / 30, mode="valid")               # over 0.5 s, as MANN's figure
+    assert v.max() <= MAX_TARGET_SPEED_M_S * 1.1
+    assert airborne(res.dog)["ok"]
+
+
+def test_the_head_pitch_stays_in_the_range_of_real_dogs(gen):
+    """The human nods far up and down (the nose swung +-100 deg about the shoulder axis on a
+    walk): the dog's head keeps within MANN's 1st-99th percentile (80 deg down, 69 deg up)."""
+    from t2f.human import load_human
+    from t2f.skeleton import H
+    from t2f.transfer.retarget import retarget
+    h = load_human(FIXTURES / "human" / "bandai_walk_excerpt.bvh")
+    p = h.positions[:180].copy()
+    pitch = np.radians(100.0) * np.sin(np.linspace(0, 2 * np.pi, len(p)))
+    for i in range(len(p)):
+        k = p[i, H["l_shoulder"]] - p[i, H["r_shoulder"]]
+        k /= np.linalg.norm(k)
+        v = p[i, H["nose"]] - p[i, H["head"]]
+        c, s_ = np.cos(pitch[i]), np.sin(pitch[i])               # Rodrigues about the shoulder axis
+        p[i, H["nose"]] = p[i, H["head"]] + v * c + np.cross(k, v) * s_ + k * (k @ v) * (1 - c)
+    h.positions = p
+    res = retarget(gen, h, seed=0)
+    kid = next(k for k in range(len(DOG.parents)) if DOG.parents[k] == DOG.head)
+    v = res.dog.positions[:, kid] - res.dog.positions[:, DOG.head]
+    el = np.degrees(np.arctan2(v[:, 2], np.linalg.norm(v[:, :2], axis=1)))
+    assert el.max() - el.min() > 30                  # the head does follow the nod
+    assert el.min() >= -85 and el.max() <= 75
