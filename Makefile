@@ -10,7 +10,7 @@ export OMP_NUM_THREADS ?= 1
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: install test demo demo-data bench report sheets clean
+.PHONY: install test demo demo-data bench report sheets dogs clean
 
 install: $(STAMP)
 
@@ -61,9 +61,16 @@ report: install sheets
 	$(BIN)/t2f-bench --json $(R)/bench_generator.json
 	$(BIN)/python -m sim.live.bench --pose-runtime cv2 --json $(R)/bench_live.json
 	$(BIN)/python -m sim.live.bench --pose-runtime litert --json $(R)/bench_live_litert.json
+	mkdir -p $(OUT)/live
 	for v in gvhmr_tennis fall_sit musepose_dance; do \
-	  $(BIN)/t2f-live --quiet --source $(SHARED)/data/video/$$v.mp4 --bvh $(OUT)/live_$$v.bvh \
+	  $(BIN)/t2f-live --quiet --source $(SHARED)/data/video/$$v.mp4 --bvh $(OUT)/live/$$v.bvh \
 	    --video $(OUT)/live_$$v.mp4 --json $(R)/live_$$v.json || exit 1; done
+	for v in jumping_jacks_indoor vertical_jump_one_arm_raised walk_side_turnaround_indoor lunges_dumbbell_front_then_back; do \
+	  $(BIN)/t2f-live --quiet --source $(SHARED)/data/video_check/$$v.mp4 --bvh $(OUT)/live/$$v.bvh \
+	    --json $(R)/live_$$v.json || exit 1; done
+	$(BIN)/t2f-live --quiet --source tests/fixtures/sessions/tennis_jump.jsonl --bvh $(OUT)/live/demo_tennis_session.bvh \
+	  --json $(R)/live_demo_tennis_session.json
+	$(MAKE) dogs
 	$(BIN)/python -c "import cv2; c = cv2.VideoCapture('$(OUT)/live_gvhmr_tennis.mp4'); c.set(1, 140); ok, f = c.read(); cv2.imwrite('docs/img/live_preview.png', f); c = cv2.VideoCapture('$(OUT)/live_fall_sit.mp4'); c.set(1, int(c.get(7) * 0.62)); ok, f = c.read(); cv2.imwrite('docs/img/live_preview_sofa.png', f)"
 	$(BIN)/t2f-eval results --dir $(R) -o docs/RESULTS.md
 
@@ -100,3 +107,19 @@ sheets: install
 	$(call SHEET,puppeteer,puppeteer)
 	$(call RETARGET,both,arm_raise_wave/dataset-2_raise-up-both-hands_normal_001.bvh)
 	$(call SHEET,both,both)
+
+# the whole dog on every input (issue 17): every clip of human/ (tuning) and human_check/
+# (untuned) retargeted, Table 3 on the check set, and t2f-sim's verdicts on every output,
+# the live ones included (run by `make report` after the videos; ~25 min on 2 cores)
+dogs: install
+	$(BIN)/t2f-eval table --clips $(SHARED)/data/human_check --json $(R)/table3_check.json --markdown $(R)/table3_check.md
+	$(BIN)/t2f-eval transfer --clips $(SHARED)/data/human_check --json $(R)/transfer_check.json --markdown $(R)/transfer_check.md
+	for set in human human_check; do mkdir -p $(OUT)/dog_$$set; \
+	  for c in $$(find $(SHARED)/data/$$set \( -name '*.bvh' -o -name '*.npz' \) -not -path '*/index/*' | sort); do \
+	    n=$$(basename $$(dirname $$c))__$$(basename $${c%.*}); \
+	    $(BIN)/t2f-retarget $$c -o $(OUT)/dog_$$set/$$n.bvh --threads 1 > /dev/null || exit 1; done; done
+	$(BIN)/t2f-eval plausibility $(OUT)/dog_human --jobs 2 --json $(R)/plausibility_human.json --markdown $(R)/plausibility_human.md
+	$(BIN)/t2f-eval plausibility $(OUT)/dog_human_check --jobs 2 --json $(R)/plausibility_check.json --markdown $(R)/plausibility_check.md
+	$(BIN)/t2f-eval plausibility $(OUT)/live --jobs 2 --json $(R)/plausibility_live.json --markdown $(R)/plausibility_live.md
+	$(BIN)/python -c "import json, pathlib; r = pathlib.Path('$(R)'); v = {f.stem[5:]: json.loads(f.read_text()) for f in sorted(r.glob('live_*.json'))}; \
+	  (r / 'video_modes.json').write_text(json.dumps({'about': 't2f-live (auto mode): the modes over time', 'videos': {k: {'modes': d['modes'], 'frames': d['frames'], 'seconds': d['seconds']} for k, d in v.items()}}, indent=1))"

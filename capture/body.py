@@ -78,6 +78,11 @@ def fit_translation(world_m: np.ndarray, image_px: np.ndarray, weights: np.ndarr
                     tz: float | None = None) -> np.ndarray:
     """(3,) camera-frame position of the world landmarks' origin (the hip centre) that best
     projects `world_m` (N, 3) onto `image_px` (N, 2+); with `tz` given, only x and y are solved."""
+    ok = np.isfinite(world_m).all(axis=1) & np.isfinite(image_px[:, :2]).all(axis=1) & np.isfinite(weights)
+    if not ok.all():            # a damaged landmark cannot take part in the fit
+        world_m, image_px, weights = world_m[ok], image_px[ok], weights[ok]
+    if len(world_m) < 2:
+        raise ValueError("fit_translation: fewer than 2 finite landmarks")
     du, dv = image_px[:, 0] - k.cx, image_px[:, 1] - k.cy
     x, y, z = world_m[:, 0], world_m[:, 1], world_m[:, 2]
     w = np.sqrt(np.clip(weights, 1e-3, None))

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 from pathlib import Path
@@ -59,3 +60,58 @@ def save_figure(fig, path: str | os.PathLike, dpi: float | None = None, tight: b
 def has_display() -> bool:
     """A window can be opened (X11 or Wayland): without one a GLFW start kills the process."""
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+# ------------------------------------------------------------------ argparse type= validators
+# Each is for ``type=``: argparse turns its ArgumentTypeError into "PROG: error: argument --X:
+# MESSAGE" and exit 2, before any work starts.
+
+def int_in(lo: int, hi: int):
+    """An integer in lo..hi."""
+    def parse(s: str) -> int:
+        try:
+            v = int(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer in {lo}..{hi}; got {s!r}") from None
+        if not lo <= v <= hi:
+            raise argparse.ArgumentTypeError(f"must be in {lo}..{hi}; got {s}")
+        return v
+    parse.__name__ = "integer"
+    return parse
+
+
+def float_in(lo: float, hi: float, lo_open: bool = False):
+    """A finite number in [lo, hi] (or (lo, hi] with lo_open)."""
+    rng = f"{'(' if lo_open else '['}{lo:g}, {hi:g}]"
+
+    def parse(s: str) -> float:
+        try:
+            v = float(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number in {rng}; got {s!r}") from None
+        if not math.isfinite(v) or v > hi or v < lo or (lo_open and v == lo):
+            raise argparse.ArgumentTypeError(f"must be a number in {rng}; got {s}")
+        return v
+    parse.__name__ = "number"
+    return parse
+
+
+def output_file(s: str) -> str:
+    """A file to write: not an existing folder, and its folder (if it exists) is a folder.
+    Checked here, not after a long run that would then fail on the write."""
+    p = Path(s)
+    if s.endswith(("/", os.sep)) or p.is_dir():
+        raise argparse.ArgumentTypeError(f"{s} is a directory; give a file path")
+    for parent in p.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise argparse.ArgumentTypeError(f"{s}: {parent} is not a directory")
+            if not os.access(parent, os.W_OK):
+                raise argparse.ArgumentTypeError(f"{s}: cannot write into {parent}")
+            break
+    return s
+
+
+def output_path(s: str) -> Path:
+    """output_file, as a Path."""
+    return Path(output_file(s))

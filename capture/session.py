@@ -12,8 +12,10 @@ K (intrinsics, only where they differ from the header's).
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
+import sys
 import time
 from datetime import datetime, timezone
 from pathlib import Path
@@ -157,6 +159,9 @@ class SessionReader:
         k = self.header.get("intrinsics")
         self.intrinsics = Intrinsics.from_dict(k) if k else None
         self.truncated = False          # set when a partial last line was skipped
+        #: frames whose pose was marked present but holds NaN / infinite landmarks: read as
+        #: "no person" (the recorder never writes such a frame; another tool or damage did)
+        self.bad_frames = 0
 
     def results(self) -> Iterator[CaptureResult]:
         lineno = 1
@@ -166,12 +171,20 @@ class SessionReader:
             nxt = self._f.readline()
             try:
                 d = json.loads(pending)
-                yield decode_result(d, self.intrinsics)
+                r = decode_result(d, self.intrinsics)
             except (json.JSONDecodeError, KeyError, TypeError, ValueError, IndexError) as e:
                 if nxt == "" and not pending.endswith("\n"):
                     self.truncated = True          # a killed recorder: ignore the partial line
                     return
                 raise SessionError(f"{self.path}: line {lineno} is damaged ({e})") from e
+            if r.pose.present and not (np.all(np.isfinite(r.pose.landmarks_px[:, :2]))
+                                       and np.all(np.isfinite(r.pose.world_m))):
+                if not self.bad_frames:
+                    print(f"warning: {self.path}: line {lineno}: a present pose with NaN landmarks; "
+                          "such frames are read as no person in view", file=sys.stderr)
+                self.bad_frames += 1
+                r = dataclasses.replace(r, pose=dataclasses.replace(r.pose, present=False))
+            yield r
             pending = nxt
 
     def close(self) -> None:

@@ -14,8 +14,12 @@ The base does, for every backend:
 * a **watchdog**: no new pose for ``watchdog_s`` -> hold the last command (send nothing), after
   a further ``hold_s`` ease to the neutral pose over ``ease_s``; call ``tick()`` in the loop
   (``RigOutput`` does it from its own thread);
-* an unplugged port (``SerialException``/``OSError`` on write) never raises into the caller:
-  the bus closes it, counts the error and tries to reopen it every ``reconnect_s``;
+* an unplugged port (``SerialException``/``OSError`` on write), a write timeout or a full
+  buffer (``queue.Full`` from ``loop://``) never raises into the caller, in a pose or in the
+  safe stop: the bus closes the port, counts the error and tries to reopen it every
+  ``reconnect_s``;
+* replies nobody reads (Dynamixel status packets, the echo of ``loop://``) are discarded once
+  more than ``INPUT_BACKLOG_BYTES`` wait, so they cannot back the link up;
 * ``dry_run``: frames are printed as hex instead of written; no port is opened.
 
 The port is any pyserial URL (``serial.serial_for_url``): a device path, ``loop://``, ...
@@ -23,6 +27,7 @@ Time comes from an injectable ``clock`` (seconds) so tests drive the watchdog wi
 """
 from __future__ import annotations
 
+import queue
 import sys
 import time
 from abc import ABC, abstractmethod
@@ -35,7 +40,10 @@ import serial
 from drivers.mapping import N_SERVOS
 from drivers.rig import RigConfig
 
-PORT_ERRORS = (serial.SerialException, OSError)
+# SerialTimeoutException is a SerialException; loop:// raises queue.Full when its buffer is full
+PORT_ERRORS = (serial.SerialException, OSError, queue.Full)
+#: unread input beyond this is discarded before a write (loop://'s buffer holds 4096 bytes)
+INPUT_BACKLOG_BYTES = 1024
 _SLOT_SLACK_S = 1e-3
 
 
@@ -56,6 +64,7 @@ class BusStats:
     port_errors: int = 0         # port failures: open or write (unplugged, ...)
     reconnects: int = 0
     watchdog_trips: int = 0
+    safe_stop_failed: int = 0     # safe-stop frames that could not be written
     servo_errors: list[str] = field(default_factory=list)
     last_error: str | None = None
 
@@ -214,7 +223,8 @@ class ServoBus(ABC):
         if not self.connected:                  # one immediate try, e.g. cable plugged back
             self._reconnect(max(self.clock(), self._retry_t))
         for f in self.safe_stop_frames():
-            self._write(f)
+            if not self._write(f):
+                self.stats.safe_stop_failed += 1
         self.commanded = np.zeros(N_SERVOS)
         self.state = "safe"
 
@@ -284,6 +294,8 @@ class ServoBus(ABC):
         if self._serial is None:
             return False
         try:
+            if self._serial.in_waiting > INPUT_BACKLOG_BYTES:
+                self._serial.reset_input_buffer()
             self._serial.write(frame)
         except PORT_ERRORS as e:
             self._port_down(e)

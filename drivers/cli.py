@@ -18,6 +18,10 @@ neutral     print the neutral standing pose (geometric angles) of a clip's still
 fake        run a fake servo controller on a pseudo-terminal and print its port, to try
             `play` without hardware.
 
+exit status: 0 every frame was sent; 2 bad input (a one-line error); 3 the port failed
+during `play` (frames dropped to a vanished or blocked port, or the safe stop not delivered): the
+rig did not get the whole clip, so a script must not take it for a success; 130 interrupted.
+
 examples:
   t2f-rig play clip.bvh --rig drivers/example_rig.toml --dry-run --json out.json
   t2f-rig play clip.bvh --rig drivers/example_rig.toml --port /dev/ttyACM0 --protocol maestro
@@ -42,6 +46,7 @@ from t2f.bvh import BvhError
 from t2f.dogmotion import load_dog_bvh
 
 PROG = "t2f-rig"
+EXIT_PORT_FAILED = 3     # frames dropped or the safe stop not delivered (see the docstring)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -130,13 +135,24 @@ def _play(args) -> int:
                 args.json.write_text(json.dumps(res, indent=2) + "\n")
             print(f"{PROG}: {res['updates']} updates, {res['bytes_per_update']} B/update, "
                   f"max {res['max_rate_hz']:.0f} Hz at {res['baud']} baud, "
-                  f"{res['clamped']} clamped, {res['port_errors']} port errors"
+                  f"{res['clamped']} clamped, {res['dropped']} dropped, {res['port_errors']} port errors"
                   + (" (interrupted)" if res["interrupted"] else ""), file=sys.stderr)
         signal.signal(signal.SIGTERM, old_term)
     if args.plot and log is not None and log.sent:
         from drivers.plot import plot_stream
         plot_stream(args.plot, np.array(log.times_s), np.array(log.wanted), np.array(log.sent))
-    return 130 if log is not None and log.interrupted else 0
+    if log is not None and log.interrupted:
+        return 130
+    st = bus.stats
+    if st.dropped or st.safe_stop_failed:
+        n = len(log.times_s) if log is not None else st.updates + st.dropped
+        what = f"{st.dropped} of {n} frames dropped" if st.dropped else "all frames sent"
+        if st.safe_stop_failed:
+            what += ", safe stop not delivered"
+        print(f"{PROG}: error: {what}: port {bus.port!r} failed ({st.port_errors} port errors, "
+              f"{st.reconnects} reconnects; last: {st.last_error})", file=sys.stderr)
+        return EXIT_PORT_FAILED
+    return 0
 
 
 def _raise_interrupt(signum, frame) -> None:

@@ -113,6 +113,7 @@ def summary(bus: ServoBus, log: PlayLog, n_frames: int, fps: float, wall_s: floa
         "invalid": st.invalid,
         "slew_limited": st.slew_limited,
         "dropped": st.dropped,
+        "safe_stop_failed": st.safe_stop_failed,
         "port_errors": st.port_errors,
         "reconnects": st.reconnects,
         "watchdog_trips": st.watchdog_trips,

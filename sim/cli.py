@@ -31,7 +31,7 @@ from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from capture.cliutil import doc_parser  # noqa: E402
+from capture.cliutil import doc_parser, output_path  # noqa: E402
 
 PROG = "t2f-sim"
 
@@ -44,10 +44,10 @@ def threading_main() -> bool:
 def _parser() -> argparse.ArgumentParser:
     ap = doc_parser(PROG, __doc__)
     ap.add_argument("bvh", type=Path, help="MANN-skeleton dog BVH")
-    ap.add_argument("--video", type=Path, help="write an mp4 preview (offscreen rendering)")
+    ap.add_argument("--video", type=output_path, help="write an mp4 preview (offscreen rendering)")
     ap.add_argument("--viewer", action="store_true", help="play in the MuJoCo viewer")
-    ap.add_argument("--report", type=Path, help="write the plausibility report (JSON)")
-    ap.add_argument("--plot", type=Path, help="write the checks over time (PNG)")
+    ap.add_argument("--report", type=output_path, help="write the plausibility report (JSON)")
+    ap.add_argument("--plot", type=output_path, help="write the checks over time (PNG)")
     ap.add_argument("--start", type=int, default=0, help="first frame (60 fps)")
     ap.add_argument("--frames", type=int, default=0, help="number of frames (0: to the end)")
     ap.add_argument("--naive", action="store_true",
@@ -59,7 +59,7 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--markers", action="store_true", help="draw the retarget targets in the video")
     ap.add_argument("--hq", action="store_true",
                     help="video with shadows and floor reflections (~4x slower on software GL)")
-    ap.add_argument("--sheet", type=Path, metavar="OUT.png",
+    ap.add_argument("--sheet", type=output_path, metavar="OUT.png",
                     help="write a contact sheet (PNG): frames evenly spaced over the clip")
     ap.add_argument("--sheet-frames", type=int, default=8, metavar="N",
                     help="tiles in the sheet (default 8)")
@@ -74,6 +74,11 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
+#: a dog root moving more than this between two 60 fps frames (30 m/s) is a cut or a teleport,
+#: not motion (MANN's fastest dogs: ~4 m/s); retargeting it would make mink fail
+MAX_ROOT_STEP_M = 0.5
+
+
 def _load(args) -> "object":
     from t2f.bvh import BvhError  # noqa: F401  (imported for the except clause in main)
     from t2f.dogmotion import load_dog_bvh
@@ -84,7 +89,17 @@ def _load(args) -> "object":
     b = motion.n_frames if args.frames <= 0 else min(motion.n_frames, a + args.frames)
     if not 0 <= a < motion.n_frames or b - a < 2:
         raise ValueError(f"--start/--frames select no frames: the clip has {motion.n_frames}")
-    return motion.slice(a, b)
+    motion = motion.slice(a, b)
+    import numpy as np
+    if not np.all(np.isfinite(motion.positions)):
+        raise ValueError(f"{args.bvh}: NaN or infinite joint positions")
+    step = np.linalg.norm(np.diff(motion.positions[:, 0], axis=0), axis=-1)
+    if step.max() > MAX_ROOT_STEP_M:
+        i = int(step.argmax())
+        raise ValueError(f"{args.bvh}: the root jumps {step[i]:.2f} m between frames {a + i} and "
+                         f"{a + i + 1} ({step[i] * motion.fps:.0f} m/s; at most {MAX_ROOT_STEP_M} m a "
+                         "frame): a cut or a teleport, not continuous motion; split the clip there")
+    return motion
 
 
 def run(args) -> dict | None:
@@ -173,8 +188,13 @@ def _main(args) -> int:
     from sim.reference import ReferenceMissingError
     from sim.render import RenderUnavailableError
     from t2f.bvh import BvhError
+    import mink
     try:
         result = run(args)
+    except mink.NoSolutionFound as e:
+        print(f"{PROG}: error: {args.bvh}: the retarget found no solution ({str(e).splitlines()[0] if str(e) else 'mink'}): "
+              "is this a continuous MANN-skeleton clip?", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted (outputs written so far are closed and playable)",
               file=sys.stderr)

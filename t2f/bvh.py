@@ -9,7 +9,9 @@ Malformed input raises :class:`BvhError`, whose message names the file and the l
 """
 from __future__ import annotations
 
+import math
 import os
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -180,6 +182,8 @@ class _Parser:
                 vals.append(float(tok))
             except ValueError:
                 raise self.err(ln, f"{what}: {tok!r} is not a number") from None
+            if not math.isfinite(vals[-1]):
+                raise self.err(ln, f"{what}: {tok!r} is not a finite number")
         return np.array(vals)
 
     def parse(self) -> Bvh:
@@ -255,7 +259,9 @@ class _Parser:
             frame_time = float(header(1, "Frame Time:"))
         except ValueError:
             raise self.err(ln + 1, "'Frame Time:' is not a number") from None
-        if frame_time <= 0:
+        if n_frames < 0:
+            raise self.err(ln, f"'Frames:' must not be negative, got {n_frames}")
+        if not math.isfinite(frame_time) or frame_time <= 0:
             raise self.err(ln + 1, f"Frame Time must be positive, got {frame_time}")
         rows = [r for r in body[2:]]
         # drop trailing blank lines only
@@ -264,6 +270,12 @@ class _Parser:
         if len(rows) < n_frames:
             raise self.err(self.motion_line + 2 + len(rows),
                            f"truncated MOTION block: header says {n_frames} frames, found {len(rows)}")
+        if len(rows) > n_frames:
+            extra = sum(1 for r in rows[n_frames:] if r.strip())
+            if extra:
+                print(f"warning: {self.path}: 'Frames: {n_frames}' but the file holds {n_frames + extra} "
+                      f"frames; reading the first {n_frames} (fix the header to use them all)",
+                      file=sys.stderr)
         data = np.empty((n_frames, n_ch))
         for i in range(n_frames):
             parts = rows[i].split()

@@ -16,12 +16,15 @@ from pathlib import Path
 import torch
 
 from t2f.plots import plot_loss_curve
+from t2f.unet import config_name
 
 
 def export(src: Path, out_dir: Path) -> dict:
     ck = torch.load(src, map_location="cpu", weights_only=False)
     ship = {k: ck[k] for k in ("ema", "config", "unet", "normalizer", "step", "history", "wall_s",
                                "n_params", "val_clips", "final")}
+    if "run" in ck:                     # device, processes, precision of the training run
+        ship["run"] = ck["run"]
     ship["ema"] = {k: v.clone() for k, v in ck["ema"].items()}
     out_dir.mkdir(parents=True, exist_ok=True)
     stage = ck["config"]["stage"]
@@ -29,7 +32,10 @@ def export(src: Path, out_dir: Path) -> dict:
     torch.save(ship, dst)
     plot_loss_curve(ck["history"], out_dir / f"{stage}_loss.png", title=f"{stage} ({ck['n_params']:,} params)")
     h = ck["history"]
+    run = ck.get("run", {})
     return {
+        "model": config_name(ck["unet"], stage), "time_dim": ck["unet"].get("time_dim", 128),
+        "device": run.get("device", "cpu"), "world_size": run.get("world_size", 1), "amp": run.get("amp", "fp32"),
         "stage": stage, "file": dst.name, "mb": dst.stat().st_size / 1e6, "params": ck["n_params"],
         "steps": ck["step"], "batch": ck["config"]["batch"], "width": ck["unet"]["width"],
         "mults": ck["unet"]["mults"], "lr": ck["config"]["lr"], "wall_min": ck.get("wall_s", 0) / 60,
@@ -38,23 +44,31 @@ def export(src: Path, out_dir: Path) -> dict:
     }
 
 
+def _f4(v) -> str:
+    return "-" if v is None else f"{v:.4f}"
+
+
 def card(rows: list[dict], notes: list[str] = ()) -> str:
     out = ["# Two2Four checkpoints (shipped with the kit)", "",
            "Trained here on the 2-core CPU with `t2f-train` (seeded, AdamW, cosine decay, EMA 0.999),",
            "one torch thread per stage, both stages at once. Data: the 46 MANN clips in `../shared/data/mann`",
            "(26.7 min, 60 fps; Zhang et al. 2018, research use), despiked, mirrored left/right at random.",
            "Weights: the EMA weights only (no optimiser state).", "",
-           "| stage | file | params | width x mults | steps | batch | wall (min) | final train loss | final val loss | size MB |",
-           "|---|---|---|---|---|---|---|---|---|---|"]
+           "| stage | file | model | params | width x mults | steps | batch | wall (min) | final train loss | final val loss | size MB |",
+           "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        out.append(f"| {r['stage']} | {r['file']} | {r['params']:,} | {r['width']} x {tuple(r['mults'])} | {r['steps']} | "
-                   f"{r['batch']} | {r['wall_min']:.0f} | {r['train_loss']:.4f} | {r['val_loss']:.4f} | {r['mb']:.1f} |")
+        out.append(f"| {r['stage']} | {r['file']} | {r['model']} | {r['params']:,} | {r['width']} x {tuple(r['mults'])} | "
+                   f"{r['steps']} | {r['batch']} | {r['wall_min']:.0f} | {_f4(r['train_loss'])} | {_f4(r['val_loss'])} | "
+                   f"{r['mb']:.1f} |")
     out += ["", "Losses are the weighted sums of `t2f.train.LOSS_WEIGHTS` (recons + cond, plus FK and sliding",
             "for the full-body stage); validation uses 512 fixed windows of the validation clips with fixed",
             "noise and timesteps, EMA weights.", "",
             "Validation split (by clip, ~10 % of frames): " + ", ".join(rows[0]["val_clips"]) +
             " (`t2f/splits/mann_validation.txt`); every other clip is training data.", "",
-            "Loss curves: " + ", ".join(f"`{r['stage']}_loss.png`" for r in rows) + "."]
+            "Loss curves: " + ", ".join(f"`{r['stage']}_loss.png`" for r in rows) + ".", "",
+            "Model: the named size of `t2f.unet.MODEL_CONFIGS` (`t2f-train --model small|paper`; custom: "
+            "another width). Trained on: " + "; ".join(
+                f"{r['stage']} {r['device']} x {r['world_size']} process(es), {r['amp']}" for r in rows) + "."]
     if notes:
         out += ["", "Notes:"] + [f"- {n}" for n in notes]
     return "\n".join(out) + "\n"

@@ -70,13 +70,18 @@ def _load_model(path: Path) -> tuple[TemporalUNet, Normalizer, dict]:
 
 class Generator:
     def __init__(self, trajectory_ckpt: str | Path | None = None, fullbody_ckpt: str | Path | None = None,
-                 steps: int = 25, tau: float = 0.8, physics: PhysicsConfig | bool | None = True):
+                 steps: int = 25, tau: float = 0.8, physics: PhysicsConfig | bool | None = True,
+                 device: str | torch.device = "cpu"):
         """``physics``: guidance of stage 2 by t2f.physics (True: the default PhysicsConfig);
-        False or None: the paper's plain sampler."""
+        False or None: the paper's plain sampler.  ``device``: where the two networks run
+        (default the CPU); sampling, guidance and every input / output stay on the CPU."""
         t1 = Path(trajectory_ckpt) if trajectory_ckpt else CHECKPOINT_DIR / "trajectory.pt"
         t2 = Path(fullbody_ckpt) if fullbody_ckpt else CHECKPOINT_DIR / "fullbody.pt"
         self.trajectory_net, n1, self.trajectory_ckpt = _load_model(t1)
         self.fullbody_net, n2, self.fullbody_ckpt = _load_model(t2)
+        self.device = torch.device(device)
+        self.trajectory_net.to(self.device)
+        self.fullbody_net.to(self.device)
         self.norm = n2
         self.trajectory_stage, self.fullbody_stage = TrajectoryStage(n1), FullBodyStage(n2)
         self.sched = DiffusionSchedule(1000)
@@ -92,10 +97,16 @@ class Generator:
 
     @classmethod
     def from_dir(cls, folder: str | Path | None = None, steps: int = 25, tau: float = 0.8,
-                 physics: PhysicsConfig | bool | None = True) -> "Generator":
+                 physics: PhysicsConfig | bool | None = True, device: str | torch.device = "cpu") -> "Generator":
         """Both stages from ``folder``/trajectory.pt and fullbody.pt (default: the shipped ones)."""
         d = Path(folder) if folder else CHECKPOINT_DIR
-        return cls(d / "trajectory.pt", d / "fullbody.pt", steps=steps, tau=tau, physics=physics)
+        return cls(d / "trajectory.pt", d / "fullbody.pt", steps=steps, tau=tau, physics=physics, device=device)
+
+    def _on_device(self, net: TemporalUNet, prepared: tuple) -> Callable:
+        """The denoiser of ``net`` on the generator's device, taking and giving CPU tensors
+        (on the CPU every ``.to`` is a no-op)."""
+        dev = self.device
+        return lambda x, t: net(x.to(dev), t.to(dev), prepared=prepared).to(x.device)
 
     # ------------------------------------------------------------------------------------
     @torch.inference_mode()
@@ -128,12 +139,12 @@ class Generator:
             cond1[:, -1, g1["target_heading"]] = torch.tensor([np.cos(h), np.sin(h)], dtype=torch.float32)
             mask1[:, -1, g1["target_heading"]] = 1
         inp1 = self._inpainter("trajectory", req.inpaint, traj.norm, STAGE1_CH)
-        p1 = self.trajectory_net.prepare(cond1, mask1)
+        p1 = self.trajectory_net.prepare(cond1.to(self.device), mask1.to(self.device))
         allow = None if self.physics is None else self._root_allowance(inp1, traj.norm)
         guide1 = None if allow is None else RootReachGuide(self.physics, traj.norm, allow)
         best, best_z = None, -np.inf
         for _ in range(1 + (RETRIES if req.min_root_z is not None else 0)):
-            y = self.sched.sample(lambda x, t: self.trajectory_net(x, t, prepared=p1), (1, WINDOW, STAGE1_CH),
+            y = self.sched.sample(self._on_device(self.trajectory_net, p1), (1, WINDOW, STAGE1_CH),
                                   self.steps, gen, inp1, 1.0, guide=guide1)
             z = float(traj.norm.denorm(y)[0, CONTEXT:, 2].min())
             if z > best_z:
@@ -160,8 +171,8 @@ class Generator:
         cond2[:, :CONTEXT, g2["context"]] = ctx
         mask2[:, :CONTEXT, g2["context"]] = 1
         inp2 = self._inpainter("fullbody", req.inpaint, self.norm, FULL_CH)
-        p2 = self.fullbody_net.prepare(cond2, mask2)
-        denoise2 = lambda x, t: self.fullbody_net(x, t, prepared=p2)  # noqa: E731
+        p2 = self.fullbody_net.prepare(cond2.to(self.device), mask2.to(self.device))
+        denoise2 = self._on_device(self.fullbody_net, p2)
         if self.physics is None:
             x = self.sched.sample(denoise2, (1, WINDOW, FULL_CH), self.steps, gen, inp2, 1.0)
         else:

@@ -8,13 +8,14 @@ Only *positions* are used downstream, so every source feeds the same path.
 from __future__ import annotations
 
 import os
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from t2f.bvh import Bvh, read_bvh
-from t2f.convention import FPS, resample_linear, yup_to_zup_points
+from t2f.convention import FPS, Y_UP_TO_Z_UP, resample_linear, yup_to_zup_points
 from t2f.kinematics import fk_numpy
 from t2f.skeleton import H, HEAD_TO_CROWN_M, HUMAN_JOINTS, HUMAN_NAME_MAPS, HUMAN_SIGNATURES, HUMAN_UNITS
 
@@ -68,6 +69,8 @@ def _drop_tpose(rot: np.ndarray, trans: np.ndarray, pos: np.ndarray, conv: str):
 
 
 def human_from_bvh(bvh: Bvh, source: str = "") -> HumanMotion:
+    if bvh.n_frames == 0:
+        raise ValueError(f"{source or 'BVH'}: no motion ('Frames: 0'); a clip needs at least 2 frames")
     conv = detect_convention(bvh)
     nmap = HUMAN_NAME_MAPS[conv]
     missing = [f for f in nmap.values() if f not in bvh.names]
@@ -138,23 +141,44 @@ def load_samp_npz(path: str | os.PathLike) -> HumanMotion:
     """The sit_chair npz: ``names``, ``pos`` (T, 15, 3) metres Z up, ``rot`` world rotations,
     ``rest_rot``, ``fps``.  Neck and toes are derived (shoulder midpoint; ankle moved 12 cm
     forward along the foot and down to the ankle's floor clearance)."""
-    with np.load(path) as z:
+    try:
+        z = np.load(path, allow_pickle=False)
+    except (OSError, ValueError) as e:
+        raise ValueError(f"{path}: not a readable npz ({e})") from None
+    with z:
+        missing = [k for k in SAMP_NPZ_KEYS if k not in z.files]
+        if missing:
+            raise ValueError(f"{path}: not a SAMP-layout human npz: missing {', '.join(missing)} "
+                             f"(has {', '.join(z.files) or 'nothing'}; needs {', '.join(SAMP_NPZ_KEYS)})")
         names = [str(n) for n in z["names"]]
         p = z["pos"].astype(np.float64)
         rot = z["rot"].astype(np.float64)
         rest = z["rest_rot"].astype(np.float64)
         fps = float(z["fps"])
-        up = str(z["up"])
-    if up != "z":
-        raise ValueError(f"{path}: expected up='z', got {up!r}")
+        up = str(z["up"]) if "up" in z.files else "z"
+    t, j = p.shape[0], len(names)
+    if p.ndim != 3 or p.shape[1:] != (j, 3) or rot.shape != (t, j, 3, 3) or rest.shape != (j, 3, 3):
+        raise ValueError(f"{path}: array shapes do not fit {j} joints: pos {p.shape}, rot {rot.shape}, "
+                         f"rest_rot {rest.shape} (want (T, J, 3), (T, J, 3, 3), (J, 3, 3))")
+    if not (np.isfinite(fps) and fps > 0):
+        raise ValueError(f"{path}: fps must be a positive number; got {fps}")
     nmap = HUMAN_NAME_MAPS["samp"]
+    absent = sorted({f for f in nmap.values() if f not in names})
+    if absent:
+        raise ValueError(f"{path}: joints {', '.join(absent)} not found (joints: {', '.join(names[:8])}"
+                         f"{', ...' if len(names) > 8 else ''})")
+    if up == "y":                 # to the kit's Z up: points C p, rotations C R C^T
+        c = Y_UP_TO_Z_UP
+        p, rot, rest = p @ c.T, c @ rot @ c.T, c @ rest @ c.T
+    elif up != "z":
+        raise ValueError(f"{path}: up must be 'z' or 'y'; got {up!r}")
     pos = np.empty((p.shape[0], len(HUMAN_JOINTS), 3))
     for n, f in nmap.items():
         pos[:, H[n]] = p[:, names.index(f)]
     pos[:, H["neck"]] = 0.5 * (pos[:, H["l_shoulder"]] + pos[:, H["r_shoulder"]])
     hi = names.index(nmap["head"])
-    # facing of the rest pose: pelvis-frame +x (AMP humanoid faces +x)
-    fwd_rest = np.array([1.0, 0.0, 0.0])
+    # facing of the rest pose: pelvis-frame +x (AMP humanoid faces +x), in the file's axes
+    fwd_rest = np.array([1.0, 0.0, 0.0])      # C keeps x: the same in a converted Y-up file
     head_fwd = np.einsum("tij,j->ti", rot[:, hi] @ rest[hi].T, fwd_rest)
     pos[:, H["nose"]] = pos[:, H["head"]] + NOSE_FORWARD_M * head_fwd
     for side in ("l", "r"):
@@ -169,13 +193,47 @@ def load_samp_npz(path: str | os.PathLike) -> HumanMotion:
     return HumanMotion(pos, FPS, str(path), "samp")
 
 
+#: the keys of a SAMP-layout npz (``up``, 'z' or 'y', is optional: 'z')
+SAMP_NPZ_KEYS = ("names", "pos", "rot", "rest_rot", "fps")
+#: a standing adult's height (the issue's 1.4-2.1 m) and the band beyond which a clip is refused
+#: as the wrong unit (a child, a crouched or seated clip still fits 0.8-2.6 m)
+STATURE_TYPICAL_M = (1.4, 2.1)
+STATURE_LIMITS_M = (0.8, 2.6)
+_UNIT_GUESSES = {100.0: "x100: mm read as cm?", 10.0: "x10: mm read as cm, or cm as m?",
+                 2.54: "x2.54: cm read as inches?", 1 / 2.54: "inches read as cm?",
+                 0.1: "x0.1", 0.01: "x0.01: metres read as cm?"}
+
+
+def check_human(h: HumanMotion, path: str | os.PathLike) -> HumanMotion:
+    """Refuse a clip that cannot be a person: non-finite positions, a height outside
+    STATURE_LIMITS_M (the wrong unit); warn outside STATURE_TYPICAL_M."""
+    if h.n_frames < 2:
+        raise ValueError(f"{path}: clip too short ({h.n_frames} frames; needs at least 2)")
+    if not np.all(np.isfinite(h.positions)):
+        bad = int((~np.isfinite(h.positions)).any(axis=(1, 2)).sum())
+        raise ValueError(f"{path}: {bad} of {h.n_frames} frames hold NaN or infinite joint positions")
+    height = h.stature_m()
+    lo, hi = STATURE_LIMITS_M
+    if not lo <= height <= hi:
+        ratio = height / 1.7
+        guess = min(_UNIT_GUESSES, key=lambda f: abs(np.log(ratio / f)))
+        hint = f"; the values look {_UNIT_GUESSES[guess]}" if abs(np.log(ratio / guess)) < 0.4 else ""
+        raise ValueError(f"{path}: the performer is {height:.3g} m tall (a standing adult is "
+                         f"{STATURE_TYPICAL_M[0]}-{STATURE_TYPICAL_M[1]} m): wrong unit{hint}")
+    if not STATURE_TYPICAL_M[0] <= height <= STATURE_TYPICAL_M[1]:
+        print(f"warning: {path}: the performer is {height:.2f} m tall (a standing adult is "
+              f"{STATURE_TYPICAL_M[0]}-{STATURE_TYPICAL_M[1]} m); check the unit", file=sys.stderr)
+    return h
+
+
 def load_human(path: str | os.PathLike) -> HumanMotion:
-    """Load a human clip (.bvh or SAMP-layout .npz) onto the canonical skeleton."""
+    """Load a human clip (.bvh or SAMP-layout .npz) onto the canonical skeleton; refuse clips
+    that cannot be a person (see check_human)."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such file")
     if path.suffix.lower() == ".npz":
-        return load_samp_npz(path)
+        return check_human(load_samp_npz(path), path)
     if path.suffix.lower() != ".bvh":
         raise ValueError(f"{path}: expected a .bvh or .npz human clip")
-    return human_from_bvh(read_bvh(path), str(path))
+    return check_human(human_from_bvh(read_bvh(path), str(path)), path)

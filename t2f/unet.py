@@ -32,6 +32,34 @@ class UNetConfig:
         return asdict(self)
 
 
+#: named sizes, per stage (width, mults, time_dim); everything else as UNetConfig's defaults.
+#: "small" is what the shipped checkpoints are (1.33 M / 3.13 M parameters, measured on the
+#: 2-core CPU); "paper" is the CondMDI size the paper trained on a GPU (~235 M parameters:
+#: 233 M stage 1, 235 M stage 2 in this block layout).
+MODEL_CONFIGS: dict[str, dict[str, dict]] = {
+    "small": {"trajectory": {"width": 64, "mults": (1, 2, 2), "time_dim": 128},
+              "fullbody": {"width": 96, "mults": (1, 2, 2), "time_dim": 128}},
+    "paper": {"trajectory": {"width": 512, "mults": (1, 2, 3, 4), "time_dim": 256},
+              "fullbody": {"width": 512, "mults": (1, 2, 3, 4), "time_dim": 256}},
+}
+
+
+def model_config(name: str, stage: str) -> dict:
+    """The named size ``name`` ("small" or "paper") of ``stage``: width, mults, time_dim."""
+    if name not in MODEL_CONFIGS:
+        raise ValueError(f"model must be one of {', '.join(MODEL_CONFIGS)}; got {name!r}")
+    return dict(MODEL_CONFIGS[name][stage])
+
+
+def config_name(unet: dict, stage: str) -> str:
+    """The named size a checkpoint's ``unet`` dict is ("small", "paper"), or "custom"."""
+    for name, per_stage in MODEL_CONFIGS.items():
+        c = per_stage.get(stage)
+        if c and all(tuple(unet.get(k, ())) == tuple(v) if k == "mults" else unet.get(k) == v for k, v in c.items()):
+            return name
+    return "custom"
+
+
 def timestep_embedding(t: torch.Tensor, dim: int) -> torch.Tensor:
     """Sinusoidal embedding of integer timesteps (B,) -> (B, dim)."""
     half = dim // 2

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import FIXTURES
+from conftest import FIXTURES, ROOT
 from t2f.dogmotion import DogMotion, load_dog_bvh
 from t2f.evaluation.fid import FidScorer, Gaussian, clips_windows, frechet_distance, motion_windows
 from t2f.evaluation.motion_matching import MatcherConfig, MotionDatabase, MotionMatcher, mirror_motion
@@ -161,3 +161,15 @@ def test_elevated_runs_are_excluded_from_matching():
     z[100:100 + ELEVATED_FRAMES + 5] = 0.7  # standing on a box
     e = elevated(z)
     assert not e[10:40].any() and e[100:100 + ELEVATED_FRAMES + 5].all() and e.sum() == ELEVATED_FRAMES + 5
+
+
+def test_results_page_sets_the_check_set_beside_the_tuning_set(tmp_path):
+    """t2f-eval results writes the page from the committed JSON files: the whole-dog section
+    has both human sets and the videos side by side."""
+    from t2f.cli.eval import main
+    out = tmp_path / "RESULTS.md"
+    assert main(["results", "--dir", str(ROOT / "docs" / "results"), "-o", str(out)]) == 0
+    page = out.read_text()
+    assert "## The whole dog on seen and unseen input" in page
+    assert "| FID ours / baseline |" in page and "human_check (untuned)" in page
+    assert "videos + demo (`t2f-live`)" in page and "| walk_side_turnaround_indoor |" in page

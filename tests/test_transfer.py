@@ -219,3 +219,27 @@ def test_puppeteer_reads_hands_above_the_performers_own_feet():
     assert np.allclose(got[0], got[1])
     from t2f.transfer.presets import STAND_PAW_MAX_M
     assert got[0][-1, 1] == STAND_PAW_MAX_M            # lifted as far as a standing dog does
+
+
+def test_the_dog_goes_idle_when_the_person_leaves(tiny_ckpts):
+    """A detection dropout of a few frames keeps the mode; nobody in view for longer is idle,
+    not the last puppeteer / jump mode held for seconds."""
+    from t2f.generator import Generator
+    from t2f.skeleton import H
+    from t2f.transfer.stream import ABSENT_IDLE_S, TransferStream
+    gen = Generator(tiny_ckpts / "trajectory.pt", tiny_ckpts / "fullbody.pt", steps=3)
+    h = load_human(FIXTURES / "human" / "bandai_walk_excerpt.bvh")
+    pos = h.positions[:90].copy()
+    pos[:, H["r_wrist"], 2] = pos[:, H["r_shoulder"], 2] + 0.3          # puppeteering
+    st = TransferStream(gen, seed=0)
+    for i in range(90):
+        st.push(pos[i], i / 60.0)
+    for i in range(3):                                                   # a 3-frame dropout
+        st.push(None, (90 + i) / 60.0)
+    st.push(pos[-1], 93 / 60.0)
+    for i in range(60):                                                  # then gone for 1 s
+        st.push(None, (94 + i) / 60.0)
+    st.flush()
+    assert all(m.has("puppeteer") for m in st.modes[80:94])
+    gone = 94 + int(ABSENT_IDLE_S * 60)
+    assert set(st.modes[gone:154]) == {"idle"}

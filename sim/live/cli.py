@@ -22,30 +22,32 @@ import time
 from pathlib import Path
 
 from capture.cliutil import doc_parser, fail, has_display
+from t2f.cli.args import SEED_RANGE, STEPS_RANGE, float_in, mode_arg, output_file, seed_arg, steps_arg, threads_arg
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = doc_parser("t2f-live", __doc__)
     ap.add_argument("--source", required=True, help="a video file, 'oak' / 'oak:ID', or a recorded session (.jsonl)")
-    ap.add_argument("--mode", default="auto")
+    ap.add_argument("--mode", default="auto", type=mode_arg)
     ap.add_argument("--viewer", action="store_true", help="MuJoCo viewer window (needs a display)")
-    ap.add_argument("--video", default=None, help="preview mp4: the person with landmarks beside the dog")
-    ap.add_argument("--bvh", default=None, help="dog motion BVH (MANN skeleton, cm, Y up)")
-    ap.add_argument("--record", default=None, help="record the capture as a session (.jsonl) for replay")
-    ap.add_argument("--json", default=None, help="stats JSON")
+    ap.add_argument("--video", default=None, type=output_file, help="preview mp4: the person with landmarks beside the dog")
+    ap.add_argument("--bvh", default=None, type=output_file, help="dog motion BVH (MANN skeleton, cm, Y up)")
+    ap.add_argument("--record", default=None, type=output_file, help="record the capture as a session (.jsonl) for replay")
+    ap.add_argument("--json", default=None, type=output_file, help="stats JSON")
     ap.add_argument("--rig", default=None, help="servo rig TOML (see drivers/example_rig.toml)")
     ap.add_argument("--port", default=None, help="serial port or pyserial URL for --rig")
     ap.add_argument("--protocol", default=None, help="maestro, ssc32 or dynamixel (default: the rig file's)")
     ap.add_argument("--realtime", action="store_true", help="play a file at its own frame rate, like a camera")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--steps", type=int, default=25, help="DDIM steps per stage (default 25)")
+    ap.add_argument("--seed", type=seed_arg, default=0, help=f"random seed, 0..{SEED_RANGE[1]}")
+    ap.add_argument("--steps", type=steps_arg, default=25,
+                    help=f"DDIM steps per stage, {STEPS_RANGE[0]}..{STEPS_RANGE[1]} (default 25)")
     ap.add_argument("--pose-runtime", default="auto", choices=("auto", "cv2", "litert"),
                     help="landmark network runtime: OpenCV DNN or LiteRT (same model, outputs agree to "
                          "~0.002 px; LiteRT is ~2.5x faster here). auto (default): LiteRT when installed")
-    ap.add_argument("--fov", type=float, default=60.0, help="camera field of view across the long side (deg)")
+    ap.add_argument("--fov", type=float_in(1.0, 179.0), default=60.0, help="camera field of view across the long side (deg)")
     ap.add_argument("--intrinsics", default=None, help="camera intrinsics JSON (fx, fy, cx, cy, width, height)")
-    ap.add_argument("--threads", type=int, default=1, help="torch threads for generation (default 1)")
-    ap.add_argument("--pose-threads", type=int, default=1,
+    ap.add_argument("--threads", type=threads_arg, default=1, help="torch threads for generation (default 1)")
+    ap.add_argument("--pose-threads", type=threads_arg, default=1,
                     help="OpenCV threads for pose (default 1: one core for pose, one for generation)")
     ap.add_argument("--no-footlock", action="store_true", help="BVH without paw pinning (t2f.footlock)")
     ap.add_argument("--no-smooth", action="store_true", help="BVH without temporal smoothing (t2f.smooth)")
@@ -73,6 +75,19 @@ def main(argv: list[str] | None = None) -> int:
     is_camera = a.source == "oak" or a.source.startswith("oak:")
     if not is_camera and not Path(a.source).is_file():
         fail("t2f-live", f"{a.source}: no such file (give a video, a session .jsonl or 'oak')")
+    if a.source.endswith((".jsonl", ".session")):
+        from capture.session import SessionError, SessionReader
+        try:
+            reader = SessionReader(a.source)
+            try:
+                empty = next(reader.results(), None) is None
+            finally:
+                reader.close()
+        except SessionError as e:
+            fail("t2f-live", str(e).splitlines()[0])
+        if empty:
+            fail("t2f-live", f"{a.source}: the session holds only its header, no frames (was the "
+                             "recording stopped before the first frame?)")
     try:
         parse_mode_spec(a.mode)
         k = Intrinsics.load(a.intrinsics) if a.intrinsics else None
@@ -87,6 +102,10 @@ def main(argv: list[str] | None = None) -> int:
         if a.pose_runtime == "auto":
             import importlib.util
             a.pose_runtime = "litert" if importlib.util.find_spec("ai_edge_litert") else "cv2"
+            if a.pose_runtime == "cv2":
+                print("t2f-live: note: LiteRT (ai-edge-litert) is not installed; the pose network runs "
+                      "on OpenCV DNN, ~2.5x slower (~45-60 ms a frame: a 30 fps camera will not keep "
+                      "up); pip install ai-edge-litert", file=sys.stderr)
         try:
             estimator = BlazePoseEstimator(BlazePoseConfig(runtime=a.pose_runtime))
         except (ImportError, RuntimeError, ValueError) as e:

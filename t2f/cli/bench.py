@@ -1,4 +1,4 @@
-"""t2f-bench: generation speed on this machine.
+"""t2f-bench: generation speed on this machine, of the shipped checkpoints or any others.
 
 usage: t2f-bench [--json FILE] [--windows N] [--steps K] [--threads T] [--checkpoints DIR]
                  [--human CLIP] [--retarget-threads T] [--no-physics]
@@ -9,7 +9,8 @@ physics guidance of stage 2 unless --no-physics), the wall time of a 10-second
 autoregressive rollout (20 windows with blending), and of retargeting the first 10 s of a
 human clip as t2f-retarget does (auto mode, smoothing and paw pinning, 2 threads).  The paper:
 203 ms per window for both stages and 4 s per 10 s clip on an RTX 4090; our bars are 200 ms
-and 4 s on this 2-core CPU.
+and 4 s on this 2-core CPU.  --checkpoints DIR times DIR/trajectory.pt and DIR/fullbody.pt
+(any size, e.g. t2f-train --model paper); the JSON records each stage's model config.
 """
 from __future__ import annotations
 
@@ -31,7 +32,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--windows", type=int, default=20)
     ap.add_argument("--steps", type=int, default=25)
     ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
-    ap.add_argument("--checkpoints", default=None)
+    ap.add_argument("--checkpoints", default=None, help="folder with trajectory.pt and fullbody.pt (default: shipped)")
     ap.add_argument("--human", default=str(DEFAULT_HUMAN),
                     help="human clip whose first 10 s are retargeted (default: the SAMP chair clip: "
                          "walk to a chair, sit)")
@@ -45,7 +46,7 @@ def main(argv: list[str] | None = None) -> int:
     from t2f.features import FULL_CH, STAGE1_CH, WINDOW
     from t2f.generator import Generator, WindowRequest
     from t2f.rollout import default_pose, run
-    from t2f.unet import n_params
+    from t2f.unet import config_name, n_params
     torch.set_num_threads(a.threads)
     try:
         gen = Generator.from_dir(a.checkpoints, steps=a.steps, physics=not a.no_physics)
@@ -101,11 +102,16 @@ def main(argv: list[str] | None = None) -> int:
         "threads": a.threads, "ddim_steps": a.steps, "windows": a.windows, "physics": not a.no_physics,
         "stage1_params": n_params(gen.trajectory_net), "stage2_params": n_params(gen.fullbody_net),
         "stage1_ms_p50": s1[0], "stage1_ms_p90": s1[1], "stage2_ms_p50": s2[0], "stage2_ms_p90": s2[1],
+        "checkpoints": a.checkpoints or "shipped",
+        "stage1_model": config_name(gen.trajectory_ckpt["unet"], "trajectory"), "stage1_unet": gen.trajectory_ckpt["unet"],
+        "stage2_model": config_name(gen.fullbody_ckpt["unet"], "fullbody"), "stage2_unet": gen.fullbody_ckpt["unet"],
         "window_ms_p50": both[0], "window_ms_p90": both[1], "rollout_10s_wall_s": roll,
     }
     if rt is not None:
         res.update({"retarget_clip": str(a.human), "retarget_seconds": rt["seconds"],
                     "retarget_wall_s": rt["wall_s"], "retarget_threads": a.retarget_threads})
+    print(f"models: stage 1 {res['stage1_model']} ({res['stage1_params']:,} params), "
+          f"stage 2 {res['stage2_model']} ({res['stage2_params']:,} params)")
     print(f"{'':12s}{'p50 ms':>9s}{'p90 ms':>9s}")
     for k, v in (("stage 1", s1), ("stage 2", s2), ("both", both)):
         print(f"{k:12s}{v[0]:9.1f}{v[1]:9.1f}")

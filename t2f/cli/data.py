@@ -8,7 +8,8 @@ usage:
 stats   clips, frames, minutes, root height median/min/max (m), root speed percentiles (m/s),
         contact ratio per paw, processed-cache size and build time; histograms of root height
         and speed.  Compare with the paper's Table 1: walking 0.47 m, lowest 0.05 m, jump
-        peak 1.24 m.
+        peak 1.24 m.  --data DIR: any folder of BVH clips on the MANN dog skeleton (a clip
+        on another skeleton is refused, saying what differs).
 spikes  before/after root and paw speed of one clip with the one-frame spikes removed.
 poses   re-extract the default standing / sitting start poses from the training clips.
 """
@@ -192,7 +193,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = doc_parser("t2f-data", __doc__)
     sub = ap.add_subparsers(dest="cmd", required=True)
     s = sub.add_parser("stats", help="dataset statistics (JSON + histogram PNG)")
-    s.add_argument("--data", default=None, help="folder of MANN BVH clips (default ../shared/data/mann)")
+    s.add_argument("--data", default=None,
+                   help="folder of BVH clips on the MANN dog skeleton (default ../shared/data/mann)")
     s.add_argument("--json", default=None)
     s.add_argument("--plot", default=None)
     s.add_argument("--no-cache", action="store_true", help="rebuild, do not read or write the cache")

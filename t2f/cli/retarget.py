@@ -16,26 +16,31 @@ import sys
 from pathlib import Path
 
 from capture.cliutil import doc_parser, fail, write_json
+from t2f.cli.args import (GAMMA_RANGE, SEED_RANGE, STEPS_RANGE, gamma_arg, mode_arg, output_file, seed_arg,
+                          steps_arg, tau_arg, threads_arg)
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = doc_parser("t2f-retarget", __doc__)
     ap.add_argument("human", help="human clip: BVH (Bandai, CMU, iClone) or SAMP-layout npz")
-    ap.add_argument("-o", "--output", required=True, help="dog BVH to write")
-    ap.add_argument("--mode", default="auto")
-    ap.add_argument("--gamma", type=float, default=None, help="override the presets' locomotion scale")
-    ap.add_argument("--tau", type=float, default=0.8, help="inpainting stops after this fraction of steps")
-    ap.add_argument("--steps", type=int, default=25, help="DDIM steps (default 25)")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("-o", "--output", required=True, type=output_file, help="dog BVH to write")
+    ap.add_argument("--mode", default="auto", type=mode_arg)
+    ap.add_argument("--gamma", type=gamma_arg, default=None,
+                    help=f"override the presets' locomotion scale, in ({GAMMA_RANGE[0]:g}, {GAMMA_RANGE[1]:g}]")
+    ap.add_argument("--tau", type=tau_arg, default=0.8, help="inpainting stops after this fraction of steps (0..1)")
+    ap.add_argument("--steps", type=steps_arg, default=25,
+                    help=f"DDIM steps, {STEPS_RANGE[0]}..{STEPS_RANGE[1]} (default 25)")
+    ap.add_argument("--seed", type=seed_arg, default=0, help=f"random seed, 0..{SEED_RANGE[1]}")
     ap.add_argument("--start", choices=("stand", "sit"), default="stand",
                     help="the dog's pose before the first frame (from the MANN data; default stand)")
-    ap.add_argument("--json", default=None, help="metrics JSON")
-    ap.add_argument("--plot", default=None, help="top view, heights with mode bands, paw contacts")
+    ap.add_argument("--json", default=None, type=output_file, help="metrics JSON")
+    ap.add_argument("--plot", default=None, type=output_file, help="top view, heights with mode bands, paw contacts")
     ap.add_argument("--no-footlock", action="store_true", help="no paw pinning (t2f.footlock)")
     ap.add_argument("--no-smooth", action="store_true", help="no temporal smoothing (t2f.smooth)")
     ap.add_argument("--no-physics", action="store_true",
                     help="the paper's plain sampler: no physics guidance of stage 2 (t2f.physics)")
-    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--threads", type=threads_arg, default=1,
+                    help="torch threads (default 1: one core for each role; 2 gain nothing here and collapse when the other core is busy)")
     ap.add_argument("--checkpoints", default=None, help="folder with trajectory.pt and fullbody.pt")
     a = ap.parse_args(argv)
 

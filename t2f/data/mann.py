@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from t2f.bvh import read_bvh
+from t2f.bvh import Bvh, read_bvh
 from t2f.convention import CM, FPS, yup_to_zup_points, yup_to_zup_rot
 from t2f.data import SHARED_DIR, clean
 from t2f.kinematics import fk_numpy
@@ -74,6 +74,8 @@ class DogDataset:
     spikes_removed: np.ndarray  # (C,) spike frames fixed per clip
     build_seconds: float = 0.0
     cache_path: Path | None = None
+    #: validation clip names; None: the MANN split (t2f/splits/mann_validation.txt)
+    validation: list[str] | None = None
 
     @property
     def n_frames(self) -> int:
@@ -93,9 +95,12 @@ class DogDataset:
                          sixd_to_matrix(self.rot6d[sl].astype(np.float64)), FPS,
                          self.contacts[sl].astype(np.float64))
 
+    def validation_names(self) -> list[str]:
+        return list(self.validation) if self.validation is not None else validation_clips()
+
     def clip_indices(self, split: str) -> list[int]:
         """Indices of clips in 'train', 'val' or 'all'."""
-        val = set(validation_clips())
+        val = set(self.validation_names())
         if split == "all":
             return list(range(len(self.clip_names)))
         if split not in ("train", "val"):
@@ -106,12 +111,68 @@ class DogDataset:
                 if any(n == v or n.startswith(v + "_") for v in val) == want_val]
 
 
+class SkeletonError(ValueError):
+    """A BVH that is not on the MANN dog skeleton; the message says what differs."""
+
+
+#: a rest offset may differ from MANN's by this much (cm, file units) and still count as MANN
+OFFSET_TOL_CM = 0.5
+
+
+def skeleton_differences(bvh: Bvh) -> list[str]:
+    """What differs between ``bvh``'s skeleton and the MANN dog's (empty: it matches):
+    node count, missing / unexpected joint names, parents (hierarchy), rest offsets."""
+    names, parents, offsets = bvh.names, bvh.parents, bvh.offsets
+    want = set(DOG.names)
+    out = []
+    if len(names) != DOG.n_joints:
+        out.append(f"{len(names)} nodes, MANN has {DOG.n_joints} (21 joints + 6 End Sites)")
+    missing = [n for n in DOG.names if n not in names]
+    extra = [n for n in names if n not in want]
+    if missing:
+        out.append(f"missing {len(missing)} MANN joint(s): " + _few(missing))
+    if extra:
+        out.append(f"{len(extra)} joint(s) MANN does not have: " + _few(extra))
+    wrong_parent, wrong_offset = [], []
+    for j, n in enumerate(DOG.names):
+        if n not in names:
+            continue
+        i = names.index(n)
+        p_file = names[parents[i]] if parents[i] >= 0 else None
+        p_dog = DOG.names[DOG.parents[j]] if DOG.parents[j] >= 0 else None
+        if p_file != p_dog:
+            wrong_parent.append(f"{n} (parent {p_file or 'none'}, MANN: {p_dog or 'none'})")
+        elif p_dog is not None:
+            d = float(np.abs(offsets[i] - DOG.offsets_file[j]).max())
+            if d > OFFSET_TOL_CM:
+                wrong_offset.append(f"{n} ({d:.1f} cm)")
+    if wrong_parent:
+        out.append("different hierarchy: " + _few(wrong_parent))
+    if wrong_offset:
+        out.append(f"rest offsets differ by more than {OFFSET_TOL_CM} cm (other bone lengths): "
+                   + _few(wrong_offset))
+    return out
+
+
+def _few(items: list[str], n: int = 6) -> str:
+    return ", ".join(items[:n]) + (f" and {len(items) - n} more" if len(items) > n else "")
+
+
+def check_skeleton(bvh: Bvh, path: str | os.PathLike) -> None:
+    """Raise SkeletonError naming what differs when ``bvh`` is not on the MANN dog skeleton."""
+    diffs = skeleton_differences(bvh)
+    if diffs:
+        raise SkeletonError(f"{path}: not the MANN dog skeleton (training data must be on it: "
+                            f"Hips, Spine, Spine1, Neck, Head, ...): " + "; ".join(diffs))
+
+
 def process_clip(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     """Parse, despike, convert and label one MANN clip.
 
     Returns positions (F, J, 3), global rotations (F, J, 3, 3), contacts (F, 4) and the
     number of spike frames fixed."""
     bvh = read_bvh(path)
+    check_skeleton(bvh, path)
     if abs(bvh.fps - FPS) > 1e-3:
         raise ValueError(f"{path}: MANN clips are 60 fps, this one is {bvh.fps:.2f}")
     order = [bvh.index(n) for n in DOG.names]
@@ -143,10 +204,42 @@ def _inputs_hash(files: list[Path]) -> str:
     return h.hexdigest()[:16]
 
 
+#: a folder's own validation split: clip names (file stems), one a line, # comments
+FOLDER_SPLIT = "validation.txt"
+
+
+def choose_validation(data_dir: Path, names: list[str], lens) -> list[str] | None:
+    """The validation clips of a data folder: DIR/validation.txt when there is one; the MANN
+    split (None) when any clip is a MANN validation clip or an excerpt of one; otherwise the
+    last clips by name until ~10 % of the frames (never every clip)."""
+    f = data_dir / FOLDER_SPLIT
+    if f.is_file():
+        want = [ln.split("#", 1)[0].strip() for ln in f.read_text().splitlines()]
+        return [w for w in want if w]
+    mann = validation_clips()
+    if any(n == v or n.startswith(v + "_") for n in names for v in mann):
+        return None
+    by_name = sorted(zip(names, (int(k) for k in lens)), reverse=True)
+    total, out, held = sum(k for _, k in by_name), [], 0
+    for n, k in by_name[: len(by_name) - 1]:       # at least one clip stays for training
+        if held >= 0.1 * total:
+            break
+        out.append(n)
+        held += k
+    return sorted(out)
+
+
 def load_dataset(data_dir: str | os.PathLike | None = None, use_cache: bool = True,
                  progress: bool = True) -> DogDataset:
-    """Load the processed dataset, building (and caching) it when needed."""
+    """Load the processed dataset, building (and caching) it when needed.  Every clip must be on
+    the MANN dog skeleton (SkeletonError says what differs otherwise)."""
     data_dir = Path(data_dir) if data_dir is not None else default_data_dir()
+    ds = _load(data_dir, use_cache, progress)
+    ds.validation = choose_validation(data_dir, ds.clip_names, ds.clip_len)
+    return ds
+
+
+def _load(data_dir: Path, use_cache: bool, progress: bool) -> DogDataset:
     if not data_dir.is_dir():
         raise FileNotFoundError(f"{data_dir}: no such data folder (expected the MANN BVH clips)")
     files = sorted(data_dir.glob("*.bvh"))
@@ -161,6 +254,7 @@ def load_dataset(data_dir: str | os.PathLike | None = None, use_cache: bool = Tr
             pass  # a damaged cache rebuilds
     t0 = time.perf_counter()
     poss, rots, cons, lens, fixed = [], [], [], [], []
+    check_skeleton(read_bvh(files[0]), files[0])   # a folder on another skeleton: one line, before the bar
     for f in tqdm(files, desc="processing MANN clips", unit="clip", disable=not progress):
         p, r, c, n = process_clip(f)
         poss.append(p.astype(np.float32))

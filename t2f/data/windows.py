@@ -59,9 +59,15 @@ class WindowSampler:
         return pack(pos, rot, con)
 
     def batch(self, n: int) -> torch.Tensor:
+        return self.batch_part(n, 0, n)
+
+    def batch_part(self, n: int, lo: int, hi: int) -> torch.Tensor:
+        """Windows ``lo:hi`` of the batch of ``n`` that ``batch(n)`` draws (the same random
+        draws, so the stream stays in step): a distributed rank builds only its own shard of
+        the global batch, and the ranks' shards together are exactly one process's batch."""
         s = self.rng.choice(self.starts, size=n)
         mm = self.rng.random(n) < 0.5 if self.augment else None
-        return self.windows(s, mm)
+        return self.windows(s[lo:hi], None if mm is None else mm[lo:hi])
 
     def fixed(self, n: int, seed: int = 123) -> torch.Tensor:
         """A deterministic set of n windows (for validation losses and statistics)."""

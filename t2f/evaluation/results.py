@@ -102,6 +102,84 @@ def table3_section(t) -> list[str]:
     return out + ["![table 3](img/table3.png)", ""]
 
 
+#: what the person does in each shared video (their READMEs' timings), beside the dog's modes
+VIDEO_CONTENT = {
+    "gvhmr_tennis": "stands, serves (jumps at the serve), walks",
+    "fall_sit": "empty room, a man walks in, sits on the sofa, gets up, sits again (5 fps)",
+    "musepose_dance": "dances on the spot, arms up and around",
+    "jumping_jacks_indoor": "stands 0-0.4 s, ~12 jumping jacks (arms overhead early on) to 10.2 s, stands",
+    "vertical_jump_one_arm_raised": "right arm up all along; stands 0-3.1 s, dips, jumps 3.4-3.9 s, stands",
+    "walk_side_turnaround_indoor": "enters ~1 s, walks 1-5.2 s, turns on the spot 5.3-6.3 s, walks back, leaves 11.5 s",
+    "lunges_dumbbell_front_then_back": "lunges (bottoms ~0.6, 2.1, 3.3, 4.5 s), cut at 4.55 s, more lunges facing away",
+    "demo_tennis_session": "make demo's recorded tennis session: stands, serves, walks",
+}
+
+
+def _plaus_line(name: str, t) -> str:
+    if not t:
+        return f"| {name} | - | - | - | - | - |"
+    c, sm = t["summary"]["counts"], t["summary"]
+    rf = sm.get("residual_force_bw") or {}
+    fr = [r["floating_fraction"] for r in t["rows"] if r.get("floating_fraction") is not None]
+    return (f"| {name} | {sm['done']} | ok {c['ok']}, warn {c['warn']}, fail {c['fail']}, error {c['error']} | "
+            f"{_f(rf.get('median'), '.3f')} / {_f(rf.get('max'), '.3f')} | {100 * max(fr, default=0.0):.0f} % | "
+            f"{sum(f > 0.05 for f in fr)} |")
+
+
+def dog_section(d: Path) -> list[str]:
+    """Issue 17's figures: the whole dog on the tuning set, the untuned check set and the
+    videos, side by side."""
+    t_h, t_c = _load(d, "table3.json"), _load(d, "table3_check.json")
+    p = {k: _load(d, f"plausibility_{k}.json") for k in ("human", "check", "live")}
+    if not (t_c or any(p.values())):
+        return []
+    out = ["## The whole dog on seen and unseen input", "",
+           "Tuning set `../shared/data/human` beside the check set `../shared/data/human_check` (24 clips, "
+           "nothing tuned on it) and the seven shared videos through `t2f-live`.", ""]
+    if t_h and t_c:
+        def ratios(t):
+            r = {x["name"]: x for x in t["rows"]}
+            gt, ours, base = r.get("gt_validation"), r.get("ours_retarget"), r.get("baseline_retarget")
+            if not (gt and ours and base):
+                return None
+            return (ours["fid"] / base["fid"], ours["foot_sliding_m_s"] / gt["foot_sliding_m_s"],
+                    ours.get("paw_accel_median_m_s2", float("nan")) / max(gt.get("paw_accel_median_m_s2", 1e-9), 1e-9),
+                    ours["fid"], base["fid"])
+        rh, rc = ratios(t_h), ratios(t_c)
+        out += ["| Table 3 (gamma = 1) | human (tuning) | human_check (untuned) | goal |", "|---|---|---|---|"]
+        if rh and rc:
+            out += [f"| FID ours / baseline | {rh[3]:.2f} / {rh[4]:.2f} = **{rh[0]:.2f}** | {rc[3]:.2f} / {rc[4]:.2f} = **{rc[0]:.2f}** | <= 0.5 |",
+                    f"| foot sliding ours / GT | {rh[1]:.2f}x | {rc[1]:.2f}x | <= 1.4x |",
+                    f"| paw acceleration median ours / GT | {rh[2]:.2f}x | {rc[2]:.2f}x | <= 2x |", ""]
+    tr = {k: _load(d, f) for k, f in (("human", "transfer.json"), ("check", "transfer_check.json"))}
+    if all(tr.values()):
+        def passed(t):
+            rows = t["rows"]
+            return f"{sum(r['check_passed'] is True for r in rows)} of {sum(r['check_passed'] is not None for r in rows)}"
+        out += [f"`t2f-eval transfer` behaviour checks (each with the whole-dog check): human {passed(tr['human'])} pass, "
+                f"human_check {passed(tr['check'])} ([the check set's table](results/transfer_check.md)).", ""]
+    out += ["| `t2f-eval plausibility` | clips | t2f-sim verdicts | residual force median / max (body weights) | "
+            "most frames off the floor | clips over 5 % off the floor |", "|---|---|---|---|---|---|",
+            _plaus_line("human (tuning)", p["human"]), _plaus_line("human_check (untuned)", p["check"]),
+            _plaus_line("videos + demo (`t2f-live`)", p["live"]), "",
+            "Goals: no fail, residual force median <= 0.10 and max <= 0.35; at most 5 % of frames with no paw "
+            "within 3 cm of the floor.", ""]
+    vm = _load(d, "video_modes.json")
+    videos = vm["videos"] if vm else {f.stem[len("live_"):]: _load(d, f.name) for f in sorted(d.glob("live_*.json"))}
+    if videos:
+        out += ["Modes over time on the videos (`t2f-live`, auto mode) beside what the person does:", "",
+                "| video | dog modes (s) | the person |", "|---|---|---|"]
+        for name, j in videos.items():
+            modes = ", ".join(f"{m['mode']} {m['start_s']:.1f}-{m['end_s']:.1f}" for m in j.get("modes", [])
+                              if m["end_s"] - m["start_s"] >= 0.2)
+            out.append(f"| {name} | {modes} | {VIDEO_CONTENT.get(name, '')} |")
+        out.append("")
+    sheets = [n for n in ("walk", "run", "jump", "sit", "lie", "puppeteer", "both", "look")]
+    out += ["Contact sheets (MuJoCo; `make sheets`), one per behaviour:", ""]
+    out += [f"![{n}](img/sheet_{n}.png)" for n in sheets] + [""]
+    return out
+
+
 def bench_section(g, live) -> list[str]:
     out = []
     if g:
@@ -156,6 +234,7 @@ def results_page(d: Path) -> str:
     lines += reconstruct_section(_load(d, "reconstruct.json"))
     lines += transfer_section(_load(d, "transfer.json"), d)
     lines += table3_section(_load(d, "table3.json"))
+    lines += dog_section(d)
     lines += bench_section(_load(d, "bench_generator.json"), _load(d, "bench_live.json"))
     if _load(d, "bench_live_litert.json"):
         lines += bench_section(None, _load(d, "bench_live_litert.json"))

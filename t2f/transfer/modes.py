@@ -43,6 +43,10 @@ class AutoThresholds:
     hand_enter_m: float = 0.05       # wrist above the shoulder line
     hand_exit_m: float = -0.05
     min_dwell_s: float = 0.3
+    beg_enter_s: float = 0.5         # both hands up this long before the dog sits to beg: sitting
+                                     # down takes a dog about that long, and arms swung up and
+                                     # down faster (a dance, jumping jacks) would sit it up and
+                                     # down on every swing (musepose_dance: a 0.2 s beg at 11.8 s)
     low_enter_s: float = 0.4         # pelvis low this long before sit / lie (a crouch before a
                                      # jump lasts ~0.3 s)
     seated_block_s: float = 2.0      # no jump this long after sitting: getting up from a seat
@@ -64,6 +68,7 @@ class AutoMode:
         self.th, self.fps = th, fps
         self.mode, self.since, self.puppet, self.last_air = "walk", -10 ** 9, False, -10 ** 9
         self.beg = False
+        self.hands_up_since: int | None = None
         self.air_since: int | None = None
         self.low_since: int | None = None
         self.last_seated = -10 ** 9
@@ -131,7 +136,12 @@ class AutoMode:
             self.puppet = True
         elif self.puppet and hand_over < th.hand_exit_m:
             self.puppet = False
-        if not self.beg and both_hands_over > th.hand_enter_m:
+        if both_hands_over > th.hand_enter_m:
+            self.hands_up_since = i if self.hands_up_since is None else self.hands_up_since
+        else:
+            self.hands_up_since = None
+        held_s = 0.0 if self.hands_up_since is None else (i - self.hands_up_since + 1) / self.fps
+        if not self.beg and held_s >= th.beg_enter_s:
             self.beg = True
         elif self.beg and both_hands_over < th.hand_exit_m:
             self.beg = False

@@ -48,6 +48,9 @@ HISTORY_S = 120.0
 #: its hips by 100-186 deg (90th-99th), so stage 1 reads a larger turn as "lie down" (CMU
 #: 131_03: a -93 deg hop turn on the spot took the walking dog's root from 0.46 to 0.12 m)
 MAX_TURN_PER_WINDOW_DEG = 60.0
+#: nobody in view for this long (s) and the dog idles (a detection dropout of a few frames
+#: keeps the mode; the person who walked out is not puppeteering any more)
+ABSENT_IDLE_S = 0.5
 #: the head's pitch on top of its neutral orientation stays within what MANN dogs do: the
 #: head (Head -> Head_End) points 80 deg down to 69 deg up (1st-99th percentile, median 2 deg)
 HEAD_PITCH_RANGE_RAD = (np.radians(-80.0 - 2.0), np.radians(69.0 - 2.0))
@@ -121,6 +124,7 @@ class TransferStream:
         self._n_filled, self._first, self._scanned = 0, None, 0
         self._o = 0                                  # first human frame of the current features
         self.n_human_frames = 0
+        self._absent: int | None = None              # frames in a row with nobody in view
 
     # ---- input ----------------------------------------------------------------------------
     def push(self, pos: np.ndarray | None, t: float) -> list[DogChunk]:
@@ -214,8 +218,12 @@ class TransferStream:
             if self.whole is not None:
                 m = self.whole
             m = self._range_mode(i) or m
-            if self.h[i] is None:
-                m = self.modes[-1] if self.modes else "walk"
+            if self.h[i] is None:     # nobody in view: a moment keeps the mode, longer is idle
+                self._absent = self._absent + 1 if self._absent is not None else 1
+                gone = self._absent >= ABSENT_IDLE_S * FPS
+                m = "idle" if gone else (self.modes[-1] if self.modes else "walk")
+            else:
+                self._absent = None
             self.modes.append(Mode(m))
             if self.auto.took_off is not None and self.whole is None:
                 # a jump is recognised some frames after take-off: frames since then that are
