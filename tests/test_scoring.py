@@ -155,11 +155,14 @@ def test_plausibility_ctrl_c_keeps_rows_and_exits_130(tmp_path):
     env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
     p = subprocess.Popen([sys.executable, "-m", "t2f.cli.eval", "plausibility", str(d), "--no-rollout",
                           "--json", str(out)], cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True, start_new_session=True)
+                         text=True, start_new_session=True,
+                         # a terminal's Ctrl-C: a suite run from a background job inherits SIGINT
+                         # ignored, and Python then never raises KeyboardInterrupt
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     t = time.time()
     while not out.exists() and time.time() - t < 60 and p.poll() is None:
         time.sleep(0.1)
-    time.sleep(0.5)
+    time.sleep(0.2)                                      # t2f-sim on the second clip takes seconds
     os.killpg(p.pid, signal.SIGINT)                      # like Ctrl-C in a terminal: the whole group
     _, err = p.communicate(timeout=60)
     assert p.returncode == 130, err
