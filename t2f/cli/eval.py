@@ -40,7 +40,8 @@ import numpy as np
 
 from capture.cliutil import doc_parser, fail, save_figure, write_json
 from t2f.cli.args import add_generator_args
-from t2f.cli.score import add_fid_parser, add_plausibility_parser
+from t2f.cli.fid import add_fid_parser
+from t2f.cli.plausibility import add_plausibility_parser
 from t2f.cli.table import add_table_parser
 from t2f.data import SHARED_DIR
 
