@@ -36,6 +36,10 @@ def joint_channels(j: int) -> list[int]:
 
 #: indices of the stage-1 channels inside the full vector
 STAGE1_IN_FULL = np.array([c for j in STAGE1_JOINTS for c in joint_channels(j)])
+#: stage-1 channels of the heights the transfer drives: the root's, the left and right front
+#: paw End Sites' (each joint is [p(3), r6d(6)], z last of the position)
+STAGE1_ROOT_Z = 2
+STAGE1_PAW_Z = (JOINT_CH + 2, 2 * JOINT_CH + 2)
 HEAD_ROT_IN_FULL = np.array(joint_channels(DOG.head)[3:])
 
 

@@ -16,7 +16,8 @@ import torch
 from t2f.convention import FPS
 from t2f.diffusion import DiffusionSchedule
 from t2f.dogmotion import DogMotion
-from t2f.features import (CONTACT_SLICE, CONTEXT, FULL_CH, JOINT_CH, N_JOINTS, STAGE1_CH, WINDOW, Normalizer,
+from t2f.features import (CONTACT_SLICE, CONTEXT, FULL_CH, N_JOINTS, STAGE1_CH, STAGE1_PAW_Z, STAGE1_ROOT_Z, WINDOW,
+                          Normalizer,
                           from_window, pack, to_window, unpack, window_frame)
 from t2f.kinematics import fk_torch, global_to_local_rot
 from t2f.physics import (PhysicsConfig, PhysicsGuide, RootReachGuide, Target, flight_allowed, float_fraction,
@@ -146,15 +147,17 @@ class Generator:
         for _ in range(1 + (RETRIES if req.min_root_z is not None else 0)):
             y = self.sched.sample(self._on_device(self.trajectory_net, p1), (1, WINDOW, STAGE1_CH),
                                   self.steps, gen, inp1, 1.0, guide=guide1)
-            z = float(traj.norm.denorm(y)[0, CONTEXT:, 2].min())
+            z = float(traj.norm.denorm(y)[0, CONTEXT:, STAGE1_ROOT_Z].min())
             if z > best_z:
                 best, best_z = y, z
             if req.min_root_z is None or z >= req.min_root_z:
                 break
             self.retries += 1
         y = best
-        if self.physics is not None:
-            y = self._hold_hard_targets(y, req.inpaint, traj.norm)
+        hard = [] if self.physics is None else [(t, *t(None)) for t in req.inpaint
+                                                if t.stage == "trajectory" and getattr(t, "guide", False)]
+        for _, v, m in hard:     # the network is only told them through x_t, and its x0 drifts
+            y = torch.where(m > 0, traj.norm.norm(v), y)       # back (a lone 0.19 m paw came out flat)
 
         # ---- stage 2 conditions
         g2 = full.groups.slices
@@ -176,8 +179,8 @@ class Generator:
         if self.physics is None:
             x = self.sched.sample(denoise2, (1, WINDOW, FULL_CH), self.steps, gen, inp2, 1.0)
         else:
-            x = self._physical_sample(denoise2, traj.norm.denorm(y)[..., 2], allow, gen, inp2,
-                                      self._hard_target(req.inpaint))
+            x = self._physical_sample(denoise2, traj.norm.denorm(y)[..., STAGE1_ROOT_Z], allow, gen, inp2,
+                                      self._hard_target(hard))
         return self._to_world(x, origin, yaw)
 
     def _root_allowance(self, inpaint: Callable | None, norm: Normalizer) -> torch.Tensor:
@@ -186,35 +189,22 @@ class Generator:
         allow = torch.full((1, WINDOW), self.physics.max_root_height_m)
         if inpaint is not None:
             z, m = inpaint(None, 0.0)
-            c = RootReachGuide.ROOT_Z
+            c = STAGE1_ROOT_Z
             want = norm.denorm(z)[..., c]
             allow = torch.where(m[..., c] > 0, torch.maximum(allow, want), allow)
         return allow
 
     @staticmethod
-    def _hold_hard_targets(y: torch.Tensor, targets: list, norm: Normalizer) -> torch.Tensor:
-        """Stage 1's sample with the hard targets' (``.guide``) channels set to their values: the
-        network is only told them through x_t, and its x0 drifts back (a lone 0.19 m paw lift
-        came out flat), while stage 2 follows the stage-1 trajectory it is conditioned on."""
-        for t in targets:
-            if t.stage == "trajectory" and getattr(t, "guide", False):
-                v, m = t(None)
-                y = torch.where(m > 0, norm.norm(v), y)
-        return y
-
-    @staticmethod
-    def _hard_target(targets: list) -> Target | None:
-        """The stage-1 targets that ask stage 2's guidance to hold them too (``.guide``): root
-        and front-paw heights from their stage-1 values, hind paws from their ``hind()`` when
-        they have one (see t2f.physics.Target)."""
-        mine = [t for t in targets if t.stage == "trajectory" and getattr(t, "guide", False)]
-        if not mine:
+    def _hard_target(hard: list) -> Target | None:
+        """Stage 2's guidance target from the hard stage-1 targets (``.guide``), given with their
+        values and masks ``(target, values, mask)``: root and front-paw heights from their
+        stage-1 channels, hind paws from the target's ``hind()`` when it has one (see
+        t2f.physics.Target).  Their values are also written into stage 1's sample (window())."""
+        if not hard:
             return None
         z, m = torch.zeros(1, WINDOW, 5), torch.zeros(1, WINDOW, 5)
-        chans = (2, JOINT_CH + 2, 2 * JOINT_CH + 2)      # stage 1: root, left, right front paw z
-        for t in mine:
-            v, mask = t(None)
-            for k, c in enumerate(chans):
+        for t, v, mask in hard:
+            for k, c in enumerate((STAGE1_ROOT_Z, *STAGE1_PAW_Z)):
                 z[..., k] = torch.where(mask[..., c] > 0, v[..., c], z[..., k])
                 m[..., k] = torch.maximum(m[..., k], mask[..., c])
             if hasattr(t, "hind"):

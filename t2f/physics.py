@@ -41,7 +41,7 @@ from dataclasses import dataclass, fields
 import torch
 
 from t2f.convention import FPS
-from t2f.features import CONTACT_SLICE, JOINT_CH, N_JOINTS, Normalizer
+from t2f.features import CONTACT_SLICE, JOINT_CH, N_JOINTS, STAGE1_ROOT_Z, Normalizer
 from t2f.rotations import sixd_to_matrix
 from t2f.skeleton import DOG
 
@@ -168,13 +168,11 @@ class RootReachGuide:
     """Stage 1's guidance hook: lowers the root (channel 2) towards ``allow_m`` (B, T): the
     hind legs' reach, or the height the caller's inpainting imposes there if higher."""
 
-    ROOT_Z = 2
-
     def __init__(self, cfg: PhysicsConfig, norm: Normalizer, allow_m: torch.Tensor):
         self.cfg, self.norm, self.allow = cfg, norm, allow_m
 
     def __call__(self, x0_hat: torch.Tensor, done: float) -> torch.Tensor:
-        c, sd = self.ROOT_Z, float(self.norm.std[self.ROOT_Z])
+        c, sd = STAGE1_ROOT_Z, float(self.norm.std[STAGE1_ROOT_Z])
         z = x0_hat[..., c] * sd + float(self.norm.mean[c])
         excess = torch.relu(z - self.allow)
         if not bool((excess > 0).any()):
@@ -273,6 +271,7 @@ class PhysicsGuide:
         self.last = (n_steps - 1) / n_steps          # ``done`` at the last DDIM step
         self.calls = 0
         self.active: bool | None = None              # decided on the first x0 in reach
+        self._tgt: Target | None = None              # the target for autograd, see _autograd_target
 
     def needed(self, x0_hat: torch.Tensor) -> bool:
         """Whether this window asks for a force no dog makes: a frame off a jump with no paw
@@ -280,11 +279,10 @@ class PhysicsGuide:
         A window that does not (most walking) is left to the plain sampler: the guidance
         costs ~5 ms a step on one CPU thread, and planted-paw sliding is the paw pinning's
         job (t2f.footlock)."""
-        paws = key_points(x0_hat, self.norm)[0]
+        paws, root, _ = key_points(x0_hat, self.norm)
         low = paws[..., 2].amin(-1)
         tr = self.cfg.trigger_m
-        off = self.target is not None and bool((self.target.error(paws, key_points(x0_hat, self.norm)[1]).abs()
-                                                > self.cfg.floor_margin_m).any())
+        off = self.target is not None and bool((self.target.error(paws, root).abs() > self.cfg.floor_margin_m).any())
         return bool(off or ((low > self.cfg.floor_margin_m + tr) & ~self.flight_ok).any()
                     or (paws[..., 2] < -self.cfg.floor_trigger_m).any())
 
@@ -304,7 +302,7 @@ class PhysicsGuide:
         autograd may not use); made once, on the first guided step."""
         if self.target is None:
             return None
-        if not hasattr(self, "_tgt"):
+        if self._tgt is None:
             self._tgt = Target(self.target.z_m.clone(), self.target.mask.clone())
         return self._tgt
 

@@ -200,11 +200,12 @@ class Pipeline:
         st.dog_frames += chunk.n_frames
         # latency of each dog frame: from the reading of the human frame of its instant
         half = 0.5 / FPS
+        near = max(half, self._input_period())       # a human frame within this is "the same instant"
         for k in range(chunk.n_frames):
             t = chunk.t0_s + k / FPS
             while len(self._walls) > 1 and self._walls[1][0] <= t + half:
                 self._walls.popleft()
-            if self._walls and abs(self._walls[0][0] - t) <= max(half, self._input_period()):
+            if self._walls and abs(self._walls[0][0] - t) <= near:
                 st.latency_s.append(now - self._walls[0][1])
         for sink in self._opened:
             sink.dog(chunk)

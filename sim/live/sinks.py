@@ -109,8 +109,9 @@ class VideoSink(Sink):
 
     def _write(self, renderer, f: PreviewFrame) -> None:
         dog = cv2.cvtColor(renderer.render_positions(f.dog_positions), cv2.COLOR_RGB2BGR)
-        h = self.HEIGHT
-        cam = cv2.resize(f.image, (int(round(f.image.shape[1] * h / f.image.shape[0])), h))
+        h, cam = self.HEIGHT, f.image
+        if cam.shape[0] != h:          # human_samples draws it at this height already
+            cam = cv2.resize(cam, (int(round(cam.shape[1] * h / cam.shape[0])), h))
         out = np.concatenate([cam, dog], axis=1)
         cv2.putText(out, f"{f.t_s:5.2f} s  dog: {f.mode}", (cam.shape[1] + 8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6,
                     (255, 255, 255), 1, cv2.LINE_AA)

@@ -39,11 +39,7 @@ def floating(motion, threshold_m: float = FLOAT_THRESHOLD_M) -> dict:
     if f == 0:
         return {"fraction": 0.0, "longest_s": 0.0, "paws_median_height_m": [0.0] * len(DOG.paws)}
     off = np.min(paws, axis=1) > threshold_m                                 # (F,) no paw down
-    longest = 0
-    if off.any():
-        # runs of True: the distances between the edges of the padded 0/1 signal
-        edges = np.flatnonzero(np.diff(np.concatenate([[0], off.astype(np.int8), [0]])))
-        longest = int((edges[1::2] - edges[::2]).max())
+    longest = max((b - a for a, b in _runs(off)), default=0)
     return {"fraction": float(off.mean()), "longest_s": float(longest / float(motion.fps)),
             "paws_median_height_m": [float(v) for v in np.median(paws, axis=0)]}
 

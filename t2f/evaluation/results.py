@@ -174,7 +174,7 @@ def dog_section(d: Path) -> list[str]:
                               if m["end_s"] - m["start_s"] >= 0.2)
             out.append(f"| {name} | {modes} | {VIDEO_CONTENT.get(name, '')} |")
         out.append("")
-    sheets = [n for n in ("walk", "run", "jump", "sit", "lie", "puppeteer", "both", "look")]
+    sheets = ("walk", "run", "jump", "sit", "lie", "puppeteer", "both", "look")
     out += ["Contact sheets (MuJoCo; `make sheets`), one per behaviour:", ""]
     out += [f"![{n}](img/sheet_{n}.png)" for n in sheets] + [""]
     return out

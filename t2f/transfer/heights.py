@@ -94,7 +94,7 @@ def inpaint_targets(feats: HumanFeatures, presets: list[Preset], s: int, ctx_roo
         # is asked for, it is imposed through every step until the dog is back down
         back = ctx_root_z > GROUND_RETURN_ABOVE_M and all(h is STAND for h in hm if h is not None)
         out.append(targets.RootHeight(z, act, tau=1.0 if back else None))
-        beg = act & np.array([h is not None and not h.upright and h.slope == 0 for h in hm])
+        beg = act & np.array([h is not None and h.held for h in hm])
         # held, through stage 2 too: begging sits however stage 2 would like it (see PawMap),
         # and a jump flies for the time its apex allows, no longer (stage 1 alone keeps the
         # dog up for a second after landing: 002_04 floated 1.2 s for a 0.47 m rise)
@@ -108,7 +108,7 @@ def inpaint_targets(feats: HumanFeatures, presets: list[Preset], s: int, ctx_roo
             out.append(targets.JumpPropagation(z, jump))   # the generator's tau, as the paper
         if grounded.any():
             out.append(targets.PawHeight(np.full((WINDOW, 2), PAW_STANCE_M), np.repeat(grounded[:, None], 2, 1),
-                                         tau=1.0, hind_planted=grounded, stance_m=PAW_STANCE_M))
+                                         tau=1.0, hind_planted=grounded))
     pm = [p.puppeteer if n else None for p, n in zip(presets, new)]
     if any(p is not None for p in pm):
         speed = np.linalg.norm(np.gradient(feats.root_xy[sl], axis=0), axis=-1) * FPS
@@ -117,8 +117,7 @@ def inpaint_targets(feats: HumanFeatures, presets: list[Preset], s: int, ctx_roo
         if on.any():
             tau = next(p for p in pm if p is not None).tau
             # a paw in the air while the performer stands: the hind paws carry the dog
-            out.append(targets.PawHeight(z, on, tau=tau, hind_planted=on.any(axis=1) & still,
-                                         stance_m=PAW_STANCE_M))
+            out.append(targets.PawHeight(z, on, tau=tau, hind_planted=on.any(axis=1) & still))
     return out
 
 

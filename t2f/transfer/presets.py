@@ -61,6 +61,9 @@ class HeightMap:
     m_q: float
     big_m_q: float
     d_big_m_h: float         # M_h - m_h (Table 1: M_h - 0.92)
+    #: imposed through both stages (stage 1's sample and stage 2's guidance), not only by
+    #: inpainting: begging, where stage 2 left to itself keeps the dog standing
+    held: bool = False
 
     @property
     def upright(self) -> bool:
@@ -126,7 +129,7 @@ SIT = Preset("sit", gamma=0.8, root_height=HeightMap(M_Q_WALK, DOG_SIT_ROOT_M, S
 LIE = Preset("lie", gamma=0.8, root_height=HeightMap(M_Q_WALK, SIT_LIE_M_Q, HUMAN_GROUND_SIT_M - M_H_WALK), look=True)
 PUPPETEER = Preset("puppeteer", puppeteer=PawMap())
 #: both hands up: the dog sits and begs, front paws following the hands; it barely travels
-BEG = Preset("beg", gamma=0.2, root_height=HeightMap(BEG_ROOT_M, BEG_ROOT_M, 1.0),
+BEG = Preset("beg", gamma=0.2, root_height=HeightMap(BEG_ROOT_M, BEG_ROOT_M, 1.0, held=True),
              puppeteer=PawMap(max_lift_m=BEG_PAW_MAX_M, one_paw=False), look=True)
 LOOK = Preset("look", look=True)
 NO_LOOK = Preset("nolook", look=False)

@@ -124,7 +124,7 @@ class TransferStream:
         self._n_filled, self._first, self._scanned = 0, None, 0
         self._o = 0                                  # first human frame of the current features
         self.n_human_frames = 0
-        self._absent: int | None = None              # frames in a row with nobody in view
+        self._absent = 0                             # frames in a row with nobody in view
 
     # ---- input ----------------------------------------------------------------------------
     def push(self, pos: np.ndarray | None, t: float) -> list[DogChunk]:
@@ -219,11 +219,11 @@ class TransferStream:
                 m = self.whole
             m = self._range_mode(i) or m
             if self.h[i] is None:     # nobody in view: a moment keeps the mode, longer is idle
-                self._absent = self._absent + 1 if self._absent is not None else 1
+                self._absent += 1
                 gone = self._absent >= ABSENT_IDLE_S * FPS
                 m = "idle" if gone else (self.modes[-1] if self.modes else "walk")
             else:
-                self._absent = None
+                self._absent = 0
             self.modes.append(Mode(m))
             if self.auto.took_off is not None and self.whole is None:
                 # a jump is recognised some frames after take-off: frames since then that are

@@ -11,10 +11,11 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from t2f.features import JOINT_CH, STAGE1_CH, WINDOW
+from t2f.features import STAGE1_CH, STAGE1_PAW_Z, STAGE1_ROOT_Z, WINDOW
+from t2f.transfer.presets import PAW_STANCE_M
 
-ROOT_Z = 2
-PAW_Z = (JOINT_CH + 2, 2 * JOINT_CH + 2)      # left, right front paw heights
+ROOT_Z = STAGE1_ROOT_Z
+PAW_Z = STAGE1_PAW_Z                          # left, right front paw heights
 
 
 def _empty():
@@ -73,7 +74,7 @@ class PawHeight:
     guide: bool = True     # stage 2's physics guidance holds them too (t2f.physics.Target)
     #: (32,) frames on which both hind paws stand (at ``stance_m``) meanwhile
     hind_planted: np.ndarray | None = None
-    stance_m: float = 0.02
+    stance_m: float = PAW_STANCE_M
 
     def hind(self) -> tuple[np.ndarray, np.ndarray]:
         """Hind-paw heights (32, 2) and mask (32, 2) for stage 2's guidance."""
