@@ -115,7 +115,8 @@ def human_samples(source: FrameSource, estimator: PoseEstimator | None = None, r
     for step in run_capture(source, estimator, record=record, fov_deg=fov_deg):
         hf = tracker.update(step.result)
         pos = hf.positions if hf.present and np.all(np.isfinite(hf.positions)) else None
-        yield HumanSample(step.result.t_s, pos, _preview(step, preview_h), step.pose_ms)
+        yield HumanSample(step.result.t_s, pos, _preview(step, preview_h), step.pose_ms,
+                          _preview_landmarks(step, preview_h))
 
 
 def _preview(step: CaptureStep, height: int | None) -> np.ndarray | None:
@@ -127,6 +128,14 @@ def _preview(step: CaptureStep, height: int | None) -> np.ndarray | None:
     w, h = step.result.image_size
     base = step.frame.image if step.frame.image is not None else np.full((h, w, 3), 40, np.uint8)
     return cv2.resize(draw_pose(base, step.result.pose), (int(round(w * height / h)), height))
+
+
+def _preview_landmarks(step: CaptureStep, height: int | None) -> np.ndarray | None:
+    """(33, 2) the tracked person's landmarks in the preview image's pixels (x, y)."""
+    pose = step.result.pose
+    if height is None or not pose.present:
+        return None
+    return pose.landmarks_px[:, :2] * (height / step.result.image_size[1])
 
 
 def video_to_human(path: str | Path, estimator: PoseEstimator | None = None, intrinsics: Intrinsics | None = None,

@@ -179,3 +179,5 @@ class HumanSample:
     positions: np.ndarray | None    # (19, 3) metres, Z up, floor at 0; None: nobody in view
     image: np.ndarray | None        # preview image (BGR, landmarks drawn), or None when not asked
     pose_ms: float                  # time the pose estimator took (0 for a replayed frame)
+    landmarks_px: np.ndarray | None = None   # (33, 2) the person's 2D landmarks in ``image``'s
+                                             # pixels; None: no image asked, or nobody tracked

@@ -4,6 +4,8 @@ usage:
   t2f-sim DOG.bvh                              # retarget + checks, summary on stdout
   t2f-sim DOG.bvh --video out.mp4              # offscreen video, camera following the dog
   t2f-sim DOG.bvh --viewer                     # interactive viewer, real time (needs a display)
+  t2f-sim DOG.bvh --rerun-save dog.rrd         # Rerun recording: skeleton, MuJoCo skin (`rerun dog.rrd`)
+  t2f-sim DOG.bvh --rerun                      # the same, live in a Rerun viewer
   t2f-sim DOG.bvh --report REPORT.json --plot PLOT.png
   t2f-sim DOG.bvh --start 600 --frames 300 --naive --video naive.mp4
   t2f-sim DOG.bvh --sheet sheet.png            # contact sheet: 8 frames over the clip (no report)
@@ -46,6 +48,10 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("bvh", type=Path, help="MANN-skeleton dog BVH")
     ap.add_argument("--video", type=output_path, help="write an mp4 preview (offscreen rendering)")
     ap.add_argument("--viewer", action="store_true", help="play in the MuJoCo viewer")
+    ap.add_argument("--rerun-save", type=output_path, metavar="OUT.rrd",
+                    help="write a Rerun recording: the dog's skeleton every frame, its MuJoCo skin 10 times a second")
+    ap.add_argument("--rerun", action="store_true",
+                    help="show the same in a Rerun viewer (without a display: serve it for `rerun --connect`)")
     ap.add_argument("--report", type=output_path, help="write the plausibility report (JSON)")
     ap.add_argument("--plot", type=output_path, help="write the checks over time (PNG)")
     ap.add_argument("--start", type=int, default=0, help="first frame (60 fps)")
@@ -110,7 +116,8 @@ def run(args) -> dict | None:
     from sim.retarget import RetargetConfig, naive_config, retarget
 
     motion = _load(args)
-    if args.sheet and not (args.video or args.viewer or args.report or args.plot):
+    rerun = args.rerun or args.rerun_save
+    if args.sheet and not (args.video or args.viewer or args.report or args.plot or rerun):
         _sheet(args, motion)                     # retargets the sheet's span only
         return None
     if args.viewer and not sim.has_display():
@@ -130,10 +137,20 @@ def run(args) -> dict | None:
                         progress=lambda it: tqdm(it, desc="video", unit="frame", leave=False),
                         shadows_reflections=args.hq)
         print(f"{PROG}: wrote {args.video} ({n} frames)", file=sys.stderr)
+    if rerun:
+        from sim.rerun_log import log_clip
+        from t2f.rerun_log import close_recording, open_recording
+        rec = open_recording(PROG, args.rerun_save, view=args.rerun, camera=False)
+        try:
+            n = log_clip(rec, dog, rt.qpos, motion.positions, args.start / motion.fps, motion.fps)
+        finally:
+            close_recording(rec)
+        print(f"{PROG}: logged {motion.n_frames} dog frames and {n} skin frames to Rerun"
+              + (f" ({args.rerun_save})" if args.rerun_save else ""), file=sys.stderr)
     if args.sheet:
         _sheet(args, motion, rt.qpos, dog)
     result = None
-    if args.report or args.plot or not (args.video or args.viewer or args.sheet):
+    if args.report or args.plot or not (args.video or args.viewer or args.sheet or rerun):
         from capture.cliutil import write_json
         from sim.reference import load_reference
         from sim.report import compare, evaluate, plot
@@ -188,6 +205,7 @@ def _main(args) -> int:
     from sim.reference import ReferenceMissingError
     from sim.render import RenderUnavailableError
     from t2f.bvh import BvhError
+    from t2f.rerun_log import RerunError
     import mink
     try:
         result = run(args)
@@ -199,7 +217,7 @@ def _main(args) -> int:
         print(f"{PROG}: interrupted (outputs written so far are closed and playable)",
               file=sys.stderr)
         return 130
-    except (FileNotFoundError, BvhError, ValueError, RenderUnavailableError, ModelNotFoundError,
+    except (FileNotFoundError, BvhError, ValueError, RenderUnavailableError, ModelNotFoundError, RerunError,
             ReferenceMissingError, OSError) as e:
         msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         print(f"{PROG}: error: {msg}", file=sys.stderr)

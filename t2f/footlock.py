@@ -2,8 +2,10 @@
 
 The stage-2 network predicts paw contacts next to the pose; where a paw is predicted in
 contact (probability > CONTACT_P) and is near the floor, its End Site is held at the point where
-the contact began, and the three leg joints above it are turned (cyclic coordinate descent,
-rigid rotations about each joint, so bone lengths stay exact) to reach it.  When the contact ends
+the contact began (never below its stance height, t2f.ground.PAW_STANCE_M; a paw that is not
+planted but has gone through the floor is brought up to it too), and the three leg
+joints above it are turned (cyclic coordinate descent, rigid rotations about each joint, so bone
+lengths stay exact) to reach it.  When the contact ends
 the correction fades out over RELEASE_FRAMES, so nothing pops.  Animators expect planted feet
 that do not skate; the raw model output stays available (``--no-footlock``) and every report
 states which one it measured.
@@ -13,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from t2f.dogmotion import DogMotion
+from t2f.ground import PAW_STANCE_M, SINK_M
 from t2f.skeleton import DOG
 
 CONTACT_P = 0.5            # a pin starts where the predicted contact exceeds this ...
@@ -93,12 +96,12 @@ class FootLocker:
             planted = contact[k] > (RELEASE_P if held else CONTACT_P) and p[2] < MAX_HEIGHT_M
             planted = planted and (held or self.fade[k] == 0)     # a fading paw is not re-pinned
             if planted and self.anchor[k] is None:
-                self.anchor[k] = np.array([p[0], p[1], max(p[2], 0.0)])
+                self.anchor[k] = np.array([p[0], p[1], max(p[2], PAW_STANCE_M[k])])
             if not planted and self.anchor[k] is not None:
                 self.anchor[k], self.fade[k] = None, RELEASE_FRAMES
             if self.anchor[k] is not None:
                 target = self.anchor[k].copy()
-                target[2] = max(min(p[2], target[2]), 0.0)
+                target[2] = max(min(p[2], target[2]), PAW_STANCE_M[k])
                 if np.linalg.norm(target - p) > MAX_PULL_M:
                     # the body moved on: fade out from the last correction, starting now
                     self.anchor[k], self.fade[k] = None, RELEASE_FRAMES
@@ -109,6 +112,11 @@ class FootLocker:
                 w = self.fade[k] / (RELEASE_FRAMES + 1)
                 self.fade[k] -= 1
                 out[k] = p + w * self.last_offset[k]
+            floor = PAW_STANCE_M[k] - SINK_M
+            if out[k] is None and p[2] < floor:         # never left in the floor: the leg folds
+                out[k] = np.array([p[0], p[1], PAW_STANCE_M[k]])
+            elif out[k] is not None and out[k][2] < floor:
+                out[k][2] = PAW_STANCE_M[k]
         return out
 
     def frame(self, pos: np.ndarray, rot: np.ndarray, contact: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -23,6 +23,7 @@ from t2f.kinematics import fk_torch, global_to_local_rot
 from t2f.physics import (PhysicsConfig, PhysicsGuide, RootReachGuide, Target, flight_allowed, float_fraction,
                          key_points)
 from t2f.rotations import yaw_matrix
+from t2f.runtime import make_runner, one_thread, resolve_runtime
 from t2f.skeleton import DOG
 from t2f.stages import FullBodyStage, TrajectoryStage
 from t2f.unet import TemporalUNet, UNetConfig
@@ -72,10 +73,13 @@ def _load_model(path: Path) -> tuple[TemporalUNet, Normalizer, dict]:
 class Generator:
     def __init__(self, trajectory_ckpt: str | Path | None = None, fullbody_ckpt: str | Path | None = None,
                  steps: int = 25, tau: float = 0.8, physics: PhysicsConfig | bool | None = True,
-                 device: str | torch.device = "cpu"):
+                 device: str | torch.device = "cpu", runtime: str = "torch"):
         """``physics``: guidance of stage 2 by t2f.physics (True: the default PhysicsConfig);
         False or None: the paper's plain sampler.  ``device``: where the two networks run
-        (default the CPU); sampling, guidance and every input / output stay on the CPU."""
+        (default the CPU); sampling, guidance and every input / output stay on the CPU.
+        ``runtime``: "torch" (the reference, default), "onnx" (ONNX Runtime, ~1.5x faster on a
+        CPU) or "auto" (the fastest available, see t2f.runtime); ``self.runtime_note`` says
+        when auto fell back to torch."""
         t1 = Path(trajectory_ckpt) if trajectory_ckpt else CHECKPOINT_DIR / "trajectory.pt"
         t2 = Path(fullbody_ckpt) if fullbody_ckpt else CHECKPOINT_DIR / "fullbody.pt"
         self.trajectory_net, n1, self.trajectory_ckpt = _load_model(t1)
@@ -83,6 +87,9 @@ class Generator:
         self.device = torch.device(device)
         self.trajectory_net.to(self.device)
         self.fullbody_net.to(self.device)
+        self.runtime, self.runtime_note = resolve_runtime(runtime, self.device)
+        self._runners = {id(n): make_runner(self.runtime, n, self.device)
+                         for n in (self.trajectory_net, self.fullbody_net)}
         self.norm = n2
         self.trajectory_stage, self.fullbody_stage = TrajectoryStage(n1), FullBodyStage(n2)
         self.sched = DiffusionSchedule(1000)
@@ -98,21 +105,28 @@ class Generator:
 
     @classmethod
     def from_dir(cls, folder: str | Path | None = None, steps: int = 25, tau: float = 0.8,
-                 physics: PhysicsConfig | bool | None = True, device: str | torch.device = "cpu") -> "Generator":
+                 physics: PhysicsConfig | bool | None = True, device: str | torch.device = "cpu",
+                 runtime: str = "torch") -> "Generator":
         """Both stages from ``folder``/trajectory.pt and fullbody.pt (default: the shipped ones)."""
         d = Path(folder) if folder else CHECKPOINT_DIR
-        return cls(d / "trajectory.pt", d / "fullbody.pt", steps=steps, tau=tau, physics=physics, device=device)
+        return cls(d / "trajectory.pt", d / "fullbody.pt", steps=steps, tau=tau, physics=physics, device=device,
+                   runtime=runtime)
 
-    def _on_device(self, net: TemporalUNet, prepared: tuple) -> Callable:
-        """The denoiser of ``net`` on the generator's device, taking and giving CPU tensors
-        (on the CPU every ``.to`` is a no-op)."""
-        dev = self.device
-        return lambda x, t: net(x.to(dev), t.to(dev), prepared=prepared).to(x.device)
+    def denoiser(self, net: TemporalUNet, cond: torch.Tensor, mask: torch.Tensor) -> Callable:
+        """The denoiser ``(x_t, t) -> x0`` of ``net`` with the conditions ``cond`` / ``mask``
+        (B, T, cond_ch) on the generator's runtime and device, taking and giving CPU tensors."""
+        r = self._runners[id(net)]
+        return r.denoiser(r.prepare(cond, mask))
 
     # ------------------------------------------------------------------------------------
     @torch.inference_mode()
     def window(self, req: WindowRequest, seed: int = 0) -> DogMotion:
-        """Generate one 32-frame window (frames 0-1 reproduce the context)."""
+        """Generate one 32-frame window (frames 0-1 reproduce the context), on one torch thread
+        whatever the caller's count (the same output for any count: t2f.runtime)."""
+        with one_thread():
+            return self._window(req, seed)
+
+    def _window(self, req: WindowRequest, seed: int) -> DogMotion:
         gen = torch.Generator().manual_seed(seed)
         cpos = torch.as_tensor(req.context_pos, dtype=torch.float32)[None]    # (1, 2, J, 3)
         crot = torch.as_tensor(req.context_rot, dtype=torch.float32)[None]    # (1, 2, J, 3, 3)
@@ -140,12 +154,12 @@ class Generator:
             cond1[:, -1, g1["target_heading"]] = torch.tensor([np.cos(h), np.sin(h)], dtype=torch.float32)
             mask1[:, -1, g1["target_heading"]] = 1
         inp1 = self._inpainter("trajectory", req.inpaint, traj.norm, STAGE1_CH)
-        p1 = self.trajectory_net.prepare(cond1.to(self.device), mask1.to(self.device))
+        denoise1 = self.denoiser(self.trajectory_net, cond1, mask1)
         allow = None if self.physics is None else self._root_allowance(inp1, traj.norm)
         guide1 = None if allow is None else RootReachGuide(self.physics, traj.norm, allow)
         best, best_z = None, -np.inf
         for _ in range(1 + (RETRIES if req.min_root_z is not None else 0)):
-            y = self.sched.sample(self._on_device(self.trajectory_net, p1), (1, WINDOW, STAGE1_CH),
+            y = self.sched.sample(denoise1, (1, WINDOW, STAGE1_CH),
                                   self.steps, gen, inp1, 1.0, guide=guide1)
             z = float(traj.norm.denorm(y)[0, CONTEXT:, STAGE1_ROOT_Z].min())
             if z > best_z:
@@ -174,8 +188,7 @@ class Generator:
         cond2[:, :CONTEXT, g2["context"]] = ctx
         mask2[:, :CONTEXT, g2["context"]] = 1
         inp2 = self._inpainter("fullbody", req.inpaint, self.norm, FULL_CH)
-        p2 = self.fullbody_net.prepare(cond2.to(self.device), mask2.to(self.device))
-        denoise2 = self._on_device(self.fullbody_net, p2)
+        denoise2 = self.denoiser(self.fullbody_net, cond2, mask2)
         if self.physics is None:
             x = self.sched.sample(denoise2, (1, WINDOW, FULL_CH), self.steps, gen, inp2, 1.0)
         else:

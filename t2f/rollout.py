@@ -78,15 +78,19 @@ class Rollout:
         c = np.concatenate(self.con[-2:])[-CONTEXT:]
         return DogMotion(p, r, FPS, c)
 
-    def step(self, req: WindowRequest) -> DogMotion:
-        """Generate the next window; returns its 30 new frames (after blending the overlap)."""
+    def step(self, req: WindowRequest, keep: int = WINDOW - CONTEXT) -> DogMotion:
+        """Generate the next window; returns its new frames (after blending the overlap): all 30,
+        or the first ``keep`` (a receding horizon: the rest is planned again by the next window,
+        see t2f.transfer.stream.ReplanConfig)."""
+        if not 1 <= keep <= WINDOW - CONTEXT:
+            raise ValueError(f"keep must be in 1..{WINDOW - CONTEXT} frames; got {keep}")
         out = self.gen.window(req, seed=self.seed + self.k)
         self.k += 1
         ctx = self.context()
         b = blend_frames(ctx, out.slice(0, CONTEXT))
         # replace the last 2 frames by the blend, then append the new ones
         self._replace_tail(b)
-        new = out.slice(CONTEXT, WINDOW)
+        new = out.slice(CONTEXT, CONTEXT + keep)
         self.pos.append(new.positions)
         self.rot.append(new.rotations)
         self.con.append(new.contacts)

@@ -75,12 +75,12 @@ def test_a_jump_is_ballistic_and_lands_on_its_paws(gen):
 
 
 def test_a_sprint_is_capped_at_the_fastest_dog_gait(gen):
-    from t2f.transfer.stream import MAX_TARGET_SPEED_M_S
+    from t2f.transfer.reach import MAX_SPEED_M_S
     res = _retarget(gen, shared_path("data", "human", "run", "dataset-2_run_normal_001.bvh"))
     xy = res.dog.positions[:, DOG.root, :2]
     v = np.linalg.norm(np.diff(xy, axis=0), axis=-1) * 60
     v = np.convolve(v, np.ones(30) / 30, mode="valid")               # over 0.5 s, as MANN's figure
-    assert v.max() <= MAX_TARGET_SPEED_M_S * 1.1
+    assert v.max() <= MAX_SPEED_M_S * 1.1
     assert airborne(res.dog)["ok"]
 
 
@@ -106,3 +106,15 @@ def test_the_head_pitch_stays_in_the_range_of_real_dogs(gen):
     el = np.degrees(np.arctan2(v[:, 2], np.linalg.norm(v[:, :2], axis=1)))
     assert el.max() - el.min() > 30                  # the head does follow the nod
     assert el.min() >= -85 and el.max() <= 75
+
+
+@pytest.mark.parametrize("mode,root_max_m", [("sit", 0.25), ("lie", 0.2)])
+def test_a_forced_pose_is_taken_whatever_the_human_does(gen, mode, root_max_m):
+    """--mode sit / lie on a walking clip: the dog sits (lies) in place, as the README says a
+    forced preset does, instead of walking on with the mode's name on it."""
+    res = _retarget(gen, FIXTURES / "human" / "bandai_walk_excerpt.bvh", mode=mode)
+    root = res.dog.positions[:, DOG.root]
+    late = root[len(root) // 2:]
+    assert np.median(late[:, 2]) <= root_max_m
+    assert np.linalg.norm(root[-1, :2] - root[0, :2]) < 0.5      # the human walked ~5 m
+    assert floating(res.dog)["fraction"] <= 0.05

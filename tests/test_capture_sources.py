@@ -174,3 +174,146 @@ def test_intrinsics_from_fov_file_and_errors(tmp_path: Path) -> None:
     f.write_text(json.dumps({"fx": 1.0}))
     with pytest.raises(IntrinsicsError, match="need fx"):
         Intrinsics.load(f)
+
+
+# ---- cameras people have: webcam, network stream (a real MJPEG server on 127.0.0.1) -------------
+
+TENNIS_2S = FIXTURES / "capture" / "tennis_2s.mp4"
+
+
+@pytest.fixture(scope="module")
+def tennis_jpegs():
+    from mjpeg_server import jpeg_frames
+    return jpeg_frames(TENNIS_2S)
+
+
+def test_stream_source_reads_every_frame_of_an_mjpeg_server(tennis_jpegs) -> None:
+    from mjpeg_server import MjpegServer
+
+    from capture.sources import StreamSource
+    frames, fps = tennis_jpegs
+    assert len(frames) == 60 and fps == pytest.approx(29.83, abs=0.01)
+    with MjpegServer(frames, fps) as server:
+        src = open_source(server.url)
+        assert isinstance(src, StreamSource)
+        with src:
+            got = list(src)
+            assert src.size == (406, 360)
+            counts = src.counts()
+    assert server.sent == 60 and len(got) == 60                 # read as they come: nothing dropped
+    assert counts == {"camera_frames": 60, "camera_frames_used": 60, "camera_frames_dropped": 0}
+    t = np.array([f.t_s for f in got])
+    assert t[0] == 0.0 and np.all(np.diff(t) > 0)
+    assert t[-1] == pytest.approx(59 / fps, abs=0.25)           # grab times follow the server's pace
+    assert got[0].image.shape == (360, 406, 3) and [f.index for f in got] == list(range(60))
+
+
+def test_stream_source_keeps_the_newest_frames_when_the_reader_is_slow(tennis_jpegs) -> None:
+    from mjpeg_server import MjpegServer
+    frames, fps = tennis_jpegs
+    with MjpegServer(frames[:30], fps) as server, open_source(server.url) as src:
+        time.sleep(1.3)                     # a busy pose estimator: the stream goes on meanwhile
+        got = list(src)
+        counts = src.counts()
+    assert counts["camera_frames"] == 30 and counts["camera_frames_dropped"] > 0
+    assert len(got) == 30 - counts["camera_frames_dropped"]
+    assert got[0].index > 0                 # the stale ones went, their numbers show the gap
+
+
+def test_stream_that_hangs_is_a_stall_error(tennis_jpegs) -> None:
+    from mjpeg_server import MjpegServer
+
+    from capture.sources import SourceStalledError, StreamSource
+    frames, fps = tennis_jpegs
+    with MjpegServer(frames, fps, stall_after=10, stall_s=5.0) as server:
+        src = StreamSource(server.url, stall_s=1.0).open()
+        got = []
+        t = time.monotonic()
+        with pytest.raises(SourceStalledError, match=r"sent no frame for 1\.0 s after 10 frames"):
+            while (f := src.read()) is not None:
+                got.append(f)
+        assert time.monotonic() - t < 4.0
+        src.close()
+    assert len(got) == 10
+
+
+def test_unreachable_stream_and_absent_webcam_are_one_line_errors() -> None:
+    import socket
+
+    from capture.sources import WebcamSource
+    with socket.socket() as s:                      # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    t = time.monotonic()
+    with pytest.raises(SourceError, match=r"cannot open stream http://127\.0\.0\.1:\d+/video: unreachable"):
+        open_source(f"http://127.0.0.1:{port}/video").open()
+    with pytest.raises(SourceError, match=r"user:\*\*\*@"):          # no password in messages
+        open_source(f"rtsp://user:secret@127.0.0.1:{port}/cam").open()
+    assert time.monotonic() - t < 8.0
+    free = next(i for i in range(60, 100) if not Path(f"/dev/video{i}").exists())
+    for spec in (str(free), f"/dev/video{free}"):
+        src = open_source(spec)
+        assert isinstance(src, WebcamSource)
+        t = time.monotonic()
+        with pytest.raises(SourceError, match=rf"no camera at index {free}: /dev/video{free} does not exist "
+                                              r"\(cameras here: "):
+            src.open()
+        assert time.monotonic() - t < 1.0
+
+
+def test_camera_options_are_validated() -> None:
+    from capture.sources import WebcamSource
+    from capture.sources.camera import parse_size, redact
+    assert parse_size("640x480") == (640, 480) and parse_size(" 1280X720 ") == (1280, 720)
+    for bad in ("640", "0x480", "axb", "640x480x3"):
+        with pytest.raises(ValueError, match="WIDTHxHEIGHT"):
+            parse_size(bad)
+    with pytest.raises(ValueError, match="camera fps"):
+        WebcamSource(0, fps=0)
+    with pytest.raises(SourceError, match="index"):
+        WebcamSource("/dev/videoX")
+    assert redact("rtsp://admin:pw@10.0.0.2:554/s") == "rtsp://admin:***@10.0.0.2:554/s"
+    assert redact("http://10.0.0.2/video") == "http://10.0.0.2/video"
+
+
+def test_webcam_streams_frames_when_one_is_attached() -> None:
+    from capture.sources import WebcamSource
+    from capture.sources.camera import list_webcams
+    if not list_webcams():
+        pytest.skip("no webcam attached")
+    try:
+        with WebcamSource(0, size=(640, 480)) as src:
+            frame = src.read()
+    except SourceError as e:
+        pytest.skip(f"/dev/video0 is not a usable camera: {e}")
+    assert frame.image.ndim == 3 and src.fps > 0
+
+
+def test_truncated_mp4_warns_with_its_frame_counts(tmp_path: Path, capsys) -> None:
+    """Index up front (faststart), frames cut off: it opens, decodes fewer frames than its
+    header says, and says so in one line."""
+    av = pytest.importorskip("av")
+    path = tmp_path / "full.mp4"
+    with av.open(str(path), "w", options={"movflags": "faststart"}) as c:
+        s = c.add_stream("libx264", rate=30)
+        s.width, s.height, s.pix_fmt = 64, 48, "yuv420p"
+        s.options = {"g": "5"}
+        for i in range(30):
+            img = np.random.default_rng(i).integers(0, 255, (48, 64, 3), dtype=np.uint8)
+            for p in s.encode(av.VideoFrame.from_ndarray(img, format="bgr24")):
+                c.mux(p)
+        for p in s.encode():
+            c.mux(p)
+    data = path.read_bytes()
+    cut = tmp_path / "cut.mp4"
+    cut.write_bytes(data[:len(data) // 2])
+    with VideoFileSource(path) as src:
+        assert len(list(src)) == 30 and not src.truncated
+    assert "warning" not in capsys.readouterr().err
+    with VideoFileSource(cut) as src:
+        n = len(list(src))
+        assert src.truncated and src.frame_count == 30
+    err = capsys.readouterr().err.strip().splitlines()
+    assert 0 < n < 30 and len(err) == 1
+    assert err[0] == (f"warning: {cut}: decoded {n} of the 30 frames its header announces "
+                      f"(truncated or damaged file?); using those {n}")

@@ -134,7 +134,11 @@ def test_table_end_to_end_on_fixtures(tmp_path, tiny_ckpts, capsys):
     for r in res["rows"]:
         assert np.isfinite(r["fid"]) and r["fid"] >= 0 and np.isfinite(r["foot_sliding_m_s"])
     assert res["complete"] and (tmp_path / "t.png").stat().st_size > 10_000
-    assert "Ours (retarget)" in (tmp_path / "t.md").read_text() and "Ours (retarget)" in capsys.readouterr().out
+    # the raw network output's sliding beside the post-processed one (issue 17)
+    ours = res["rows"][-1]
+    assert np.isfinite(ours["raw_foot_sliding_m_s"]) and ours["raw_foot_sliding_m_s"] >= 0
+    md = (tmp_path / "t.md").read_text()
+    assert "Ours (retarget)" in md and "raw network output" in md and "Ours (retarget)" in capsys.readouterr().out
 
 
 def test_table_bad_input_is_a_one_line_error(tmp_path, capsys):

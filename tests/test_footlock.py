@@ -60,3 +60,23 @@ def test_a_released_pin_fades_instead_of_popping(fixture_cache):
         return np.linalg.norm(np.diff(x.positions[:, list(DOG.paws)], axis=0), axis=-1).max()
     assert not np.allclose(locked.positions, pos)
     assert step(locked) <= step(skating) + 1e-6          # never faster than the paw itself
+
+
+
+def test_pinned_paws_never_leave_the_dog_hanging(fixture_cache):
+    """A body that runs away from its planted paws (0.6 m/s extra, every paw predicted in
+    contact throughout): the pins hold each paw back until the leg is stretched, which lifts
+    the lowest paw off the floor (6 cm here).  The post-processing grounds the dog again after
+    pinning, so it stands on the floor as much as the real dog did."""
+    from t2f.transfer.stream import postprocess
+    ds = load_dataset(FIXTURES / "dog", progress=False)
+    m = ds.motion("D1_009_KAN01_001_excerpt").slice(0, 60)
+    pos = m.positions.copy()
+    pos[..., 0] += 0.01 * np.arange(m.n_frames)[:, None]
+    runaway = DogMotion(pos, m.rotations.copy(), 60.0, np.ones_like(m.contacts))
+    low = lock_feet(runaway).positions[:, list(DOG.paws), 2].min(axis=1)
+    real = m.positions[:, list(DOG.paws), 2].min(axis=1)
+    assert low.max() > real.max() + 0.01                 # pinning alone lifts the dog
+    out = postprocess(runaway, smooth=False, footlock=True)
+    low = out.positions[:, list(DOG.paws), 2].min(axis=1)
+    assert low.max() <= max(real.max(), 0.03) + 1e-6

@@ -70,10 +70,31 @@ def bad(tmp_path_factory) -> dict[str, Path]:
                      for v, c in zip(r.split(), chans)) for r in lines[2:]]
     out["x100"] = d / "x100.bvh"
     out["x100"].write_text(scaled + "MOTION\n" + "\n".join(lines[:2] + rows) + "\n")
+    scaled7 = re.sub(r"OFFSET\s+(\S+)\s+(\S+)\s+(\S+)",
+                     lambda m: "OFFSET " + " ".join(f"{float(v) * 7:.4f}" for v in m.groups()), head)
+    rows7 = [" ".join(f"{float(v) * (7 if c.endswith('position') else 1):.4f}"
+                      for v, c in zip(r.split(), chans)) for r in lines[2:]]
+    out["x7"] = d / "x7.bvh"                        # no unit makes this a person
+    scaled10 = re.sub(r"OFFSET\s+(\S+)\s+(\S+)\s+(\S+)",
+                      lambda m: "OFFSET " + " ".join(f"{float(v) * 10:.4f}" for v in m.groups()), head)
+    rows10 = [" ".join(f"{float(v) * (10 if c.endswith('position') else 1):.4f}"
+                       for v, c in zip(r.split(), chans)) for r in lines[2:]]
+    out["mm"] = d / "mm.bvh"                        # the Bandai clip in millimetres
+    out["mm"].write_text(scaled10 + "MOTION\n" + "\n".join(lines[:2] + rows10) + "\n")
+    out["x7"].write_text(scaled7 + "MOTION\n" + "\n".join(lines[:2] + rows7) + "\n")
     out["fewer"] = d / "fewer.bvh"                  # declares 20 frames, holds 150
     out["fewer"].write_text(head + "MOTION\nFrames: 20\n" + "\n".join(lines[1:]) + "\n")
     out["nokeys"] = d / "nokeys.npz"
-    np.savez(out["nokeys"], positions=np.zeros((10, 22, 3)))
+    np.savez(out["nokeys"], frames=np.zeros((10, 22, 3)))
+    out["flat"] = d / "flat.npz"                    # joint positions, all at one point
+    np.savez(out["flat"], positions=np.zeros((10, 22, 3)), fps=np.array(20.0))
+    out["amass"] = d / "amass.npz"                  # SMPL parameters, not joints
+    np.savez(out["amass"], poses=np.zeros((10, 156)), trans=np.zeros((10, 3)), betas=np.zeros(16),
+             mocap_framerate=np.array(120.0))
+    out["features"] = d / "vecs.npy"                # HumanML3D new_joint_vecs
+    np.save(out["features"], np.zeros((40, 263), dtype=np.float32))
+    out["unnamed"] = d / "unnamed.npy"              # 17 unnamed joints: not SMPL order
+    np.save(out["unnamed"], np.zeros((40, 17, 3)))
     # a SAMP-layout npz from the Bandai clip (Z up), with other joint names, and Y up
     h = load_human(BANDAI)
     nmap = HUMAN_NAME_MAPS["samp"]
@@ -90,6 +111,17 @@ def bad(tmp_path_factory) -> dict[str, Path]:
                                "rest_rot": c.T @ samp["rest_rot"] @ c}, up=np.array("y"))
     out["othernames"] = d / "other.npz"
     np.savez(out["othernames"], **{**samp, "names": np.array([f"J{i}" for i in range(j)])}, up=np.array("z"))
+    out["samp_y_noup"] = d / "samp_y_noup.npz"     # Y up, without saying so
+    np.savez(out["samp_y_noup"], **{**samp, "pos": pos @ c, "rot": c.T @ samp["rot"] @ c,
+                                    "rest_rot": c.T @ samp["rest_rot"] @ c})
+    # the same SAMP layout under SMPL joint names (rotations of another convention: positions used)
+    smpl = {"pelvis": "pelvis", "torso": "spine2", "head": "head"}
+    for sd in ("left", "right"):
+        smpl.update({f"{sd}_upper_arm": f"{sd}_shoulder", f"{sd}_lower_arm": f"{sd}_elbow",
+                     f"{sd}_hand": f"{sd}_wrist", f"{sd}_thigh": f"{sd}_hip", f"{sd}_shin": f"{sd}_knee",
+                     f"{sd}_foot": f"{sd}_ankle"})
+    out["samp_smpl_names"] = d / "samp_smpl.npz"
+    np.savez(out["samp_smpl_names"], **{**samp, "names": np.array([smpl[n] for n in names])}, up=np.array("z"))
     # sessions: header only, NaN landmarks in a present pose
     src = SESSION.read_text().splitlines()
     out["header_only"] = d / "header.jsonl"
@@ -139,8 +171,15 @@ def test_retarget_output_is_a_directory(tmp_path):
     ("frames0", r"no motion \('Frames: 0'\)"),
     ("nan_offset", r"nan_offset\.bvh:\d+: OFFSET: 'nan' is not a finite number"),
     ("x100", r"the performer is 1\d\d m tall .*wrong unit; the values look x100"),
-    ("nokeys", r"not a SAMP-layout human npz: missing names, pos, rot, rest_rot, fps \(has positions"),
-    ("othernames", r"joints .*left_foot.* not found \(joints: J0, J1"),
+    ("x7", r"the performer is 9\.\d+ m tall \(a standing adult is 1\.4-2\.1 m\): wrong unit"),
+    ("nokeys", r"no human motion: has frames; want SAMP layout \(names, pos, rot, rest_rot, fps\) or joint "
+               r"positions \(pos\|positions\|joints"),
+    ("flat", r"the head and the feet are at the same place: not a body"),
+    ("amass", r"AMASS SMPL parameters \(poses, trans, betas\), not joint positions: .*new_joints"),
+    ("features", r"HumanML3D features \(T, 263: new_joint_vecs\), not joint positions"),
+    ("unnamed", r"17 unnamed joints; unnamed arrays are read in SMPL order \(22, 24, 52 or 55 joints\)"),
+    ("othernames", r"unknown human skeleton in .*other\.npz: no rig has all the roles; .* lacks pelvis, head, "
+                   r"l_shoulder.* \(joints: J0, J1, .*J14\); rigs read: bandai, "),
 ])
 def test_retarget_bad_files(tmp_path, bad, name, pattern):
     one_line_error(run("t2f-retarget", bad[name], "-o", tmp_path / "d.bvh"), "t2f-retarget", pattern)
@@ -157,6 +196,24 @@ def test_y_up_npz_reads_like_z_up(bad):
     z, y = load_human(bad["samp_z"]), load_human(bad["samp_y"])
     assert np.allclose(z.positions, y.positions, atol=1e-9)
     assert 1.4 < y.stature_m() < 2.1
+    assert np.allclose(load_human(bad["samp_y_noup"]).positions, z.positions, atol=1e-9)   # up measured
+
+
+def test_npz_with_other_joint_names(bad):
+    """The SAMP layout under SMPL names: read by roles (positions; toes and nose from the facing)."""
+    z, s = load_human(bad["samp_z"]), load_human(bad["samp_smpl_names"])
+    assert s.convention == "smpl"
+    for j in ("pelvis", "head", "l_wrist", "r_knee", "l_ankle"):
+        assert np.abs(s.positions[:, H[j]] - z.positions[:, H[j]]).max() < 0.06, j     # a floor shift at most
+
+
+def test_bvh_in_another_unit_is_rescaled_with_a_warning(bad, capfd):
+    """A Bandai file in mm: no Bandai performer is 17 m tall, in mm this one is 1.7 m."""
+    h, ref = load_human(bad["mm"]), load_human(BANDAI)
+    err = capfd.readouterr().err
+    assert "in the Bandai Namco motion dataset unit (0.01 m) the performer would be 1" in err
+    assert "m tall; read in mm instead (1." in err
+    assert np.allclose(h.positions, ref.positions, atol=1e-5)
 
 
 # ------------------------------------------------------------------ t2f-live

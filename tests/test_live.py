@@ -128,3 +128,278 @@ def test_bad_input_is_one_line(tmp_path):
     bad.write_bytes(b"\x00not a video" * 100)
     r = _live("--source", bad)
     assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+
+
+# ---- stops: real subprocesses, real signals (issue 13) -------------------------------------------
+def _start(tmp_path, *extra):
+    """t2f-live on the tennis session with every file output; the child gets the default SIGINT
+    (a suite run from a background job inherits it ignored, as a terminal's Ctrl-C would not)."""
+    import signal
+    outs = {k: tmp_path / n for k, n in (("bvh", "dog.bvh"), ("json", "s.json"), ("record", "rec.jsonl"))}
+    p = subprocess.Popen([sys.executable, "-m", "sim.live", "--quiet", "--source", str(SESSIONS / "tennis_jump.jsonl"),
+                          "--bvh", str(outs["bvh"]), "--json", str(outs["json"]), "--record", str(outs["record"]),
+                          *map(str, extra)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         start_new_session=True, env={**os.environ, "OMP_NUM_THREADS": "1"},
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    return p, outs
+
+
+def _wait_for_chunks(p, sidecar, n_bytes=100_000, timeout_s=300):
+    """Until the dog sidecar holds a few windows (~40 KB each) or the run ended."""
+    import time
+    t = time.time()
+    while p.poll() is None and time.time() - t < timeout_s:
+        if sidecar.is_file() and sidecar.stat().st_size > n_bytes:
+            return
+        time.sleep(0.05)
+
+
+def _check_written(outs, min_frames):
+    from capture.session import SessionReader
+    m = load_dog_bvh(outs["bvh"])
+    assert read_bvh(outs["bvh"]).names == list(DOG.names) and m.n_frames >= min_frames
+    assert np.isfinite(m.positions).all()
+    s = json.loads(outs["json"].read_text())
+    reader = SessionReader(outs["record"])          # the recording replays
+    try:
+        n = sum(1 for _ in reader.results())
+    finally:
+        reader.close()
+    assert n >= 1
+    return m, s, n
+
+
+@pytest.mark.parametrize("delay_s,extra", [(2.0, ()), (3.0, ()), (2.0, ("--video", "p.mp4"))])
+def test_ctrl_c_during_start_up_exits_130_with_outputs(tmp_path, delay_s, extra):
+    """Ctrl-C while torch, the models and (--video) the preview's GL thread start: no traceback,
+    no segfault; the start pose (2 frames) or the run so far is written, and the recording."""
+    import signal
+    import time
+    if not (CKPT / "fullbody.pt").is_file():
+        pytest.skip("no committed checkpoints")
+    extra = tuple(str(tmp_path / e) if e.endswith(".mp4") else e for e in extra)
+    p, outs = _start(tmp_path, *extra)
+    time.sleep(delay_s)
+    os.killpg(p.pid, signal.SIGINT)
+    _, err = p.communicate(timeout=300)
+    assert p.returncode == 130, err[-2000:]
+    assert "Traceback" not in err and "stopping and writing the outputs" in err
+    _check_written(outs, 2)
+    assert not (tmp_path / "dog.bvh.partial").exists()          # a clean stop removes the sidecar
+
+
+@pytest.mark.parametrize("sig,code", [("SIGINT", 130), ("SIGTERM", 143)])
+def test_signal_mid_run_writes_the_run_so_far(tmp_path, sig, code):
+    import signal
+    if not (CKPT / "fullbody.pt").is_file():
+        pytest.skip("no committed checkpoints")
+    p, outs = _start(tmp_path, "--realtime")
+    _wait_for_chunks(p, tmp_path / "dog.bvh.partial")
+    assert p.poll() is None, "the run ended before the signal"
+    os.killpg(p.pid, getattr(signal, sig))
+    _, err = p.communicate(timeout=300)
+    assert p.returncode == code, err[-2000:]
+    assert "Traceback" not in err
+    m, s, n = _check_written(outs, 30)
+    assert 0 < s["frames"] < 150 and s["frames"] <= n          # the recording holds every frame read
+    assert not (tmp_path / "dog.bvh.partial").exists()
+
+
+def test_kill_9_leaves_a_sidecar_that_recovers_to_a_bvh(tmp_path):
+    import signal
+    if not (CKPT / "fullbody.pt").is_file():
+        pytest.skip("no committed checkpoints")
+    p, outs = _start(tmp_path, "--realtime")
+    side = tmp_path / "dog.bvh.partial"
+    _wait_for_chunks(p, side)
+    assert p.poll() is None, "the run ended before the kill"
+    os.killpg(p.pid, signal.SIGKILL)
+    p.communicate(timeout=60)
+    assert not outs["bvh"].exists() and side.is_file()
+    r = _live("--recover", side, "--bvh", tmp_path / "recovered.bvh")
+    assert r.returncode == 0, r.stderr[-2000:]
+    m = load_dog_bvh(tmp_path / "recovered.bvh")
+    assert read_bvh(tmp_path / "recovered.bvh").names == list(DOG.names)
+    assert m.n_frames >= 24 and np.isfinite(m.positions).all()
+    from capture.session import SessionReader
+    reader = SessionReader(outs["record"])           # the recording, flushed per line, replays
+    try:
+        assert sum(1 for _ in reader.results()) >= m.n_frames // 2       # 30 fps input, 60 fps dog
+    finally:
+        reader.close()
+    # a torn last record (killed mid-write) is dropped, not an error
+    data = side.read_bytes()
+    side.write_bytes(data[:-1000])
+    assert _live("--recover", side, "--bvh", tmp_path / "torn.bvh").returncode == 0
+    assert load_dog_bvh(tmp_path / "torn.bvh").n_frames < m.n_frames + 1
+    bad = tmp_path / "bad.partial"
+    bad.write_bytes(b"garbage" * 10)
+    r = _live("--recover", bad, "--bvh", tmp_path / "x.bvh")
+    assert r.returncode == 2 and r.stderr.startswith("t2f-live: error:") and "Traceback" not in r.stderr
+
+
+# ---- cameras people have, and the live view (issue 14) ------------------------------------------
+
+def _served(**kw):
+    from mjpeg_server import MjpegServer, jpeg_frames
+    frames, fps = jpeg_frames(FIXTURES / "capture" / "tennis_2s.mp4")
+    return MjpegServer(frames, fps, **kw)
+
+
+def test_network_camera_runs_the_whole_pipeline(tmp_path):
+    """A real MJPEG-over-HTTP server on 127.0.0.1 streams the committed 2 s tennis clip; t2f-live
+    reads it through OpenCV's FFmpeg backend and writes the H.264 preview, the Rerun recording
+    and the stats, whose counts match each other."""
+    if not (CKPT / "fullbody.pt").is_file():
+        pytest.skip("no committed checkpoints")
+    from sim.h264 import probe
+    from t2f.rerun_log import entity_rows
+    with _served() as server:
+        r = _live("--source", server.url, "--video", tmp_path / "p.mp4", "--rerun-save", tmp_path / "s.rrd",
+                  "--json", tmp_path / "s.json")
+        sent = server.sent
+    assert r.returncode == 0, r.stderr[-2000:]
+    s = json.loads((tmp_path / "s.json").read_text())
+    assert sent == 60 and s["camera_frames"] == sent
+    # every frame the camera sent is either used or dropped as stale, and counted; how many are
+    # used depends on how busy the 2 cores are (measured in the issue's closing note, not here)
+    assert s["frames"] + s["dropped_frames"] == s["camera_frames_used"] == sent - s["camera_frames_dropped"]
+    assert s["frames"] >= 10
+    assert s["person_fraction"] >= 0.8
+    v = probe(tmp_path / "p.mp4")
+    assert (v["codec"], v["tag"], v["height"]) == ("h264", "avc1", 360)
+    assert v["frames"] == s["preview_frames"] > 0
+    rows = entity_rows(tmp_path / "s.rrd")
+    assert rows["/camera/image"] == rows["/camera/landmarks"] == rows["/world/human/joints"] == s["rerun_camera_frames"]
+    assert s["rerun_camera_frames"] + s["rerun_camera_frames_dropped"] == s["preview_frames"] + s["preview_frames_dropped"]
+    assert rows["/world/dog/joints"] == rows["/world/dog/bones"] == rows["/mode"] == s["dog_frames"]
+    assert rows["/timing/pose_ms"] == s["frames"]
+
+
+def test_camera_that_stalls_ends_the_run_with_outputs(tmp_path):
+    if not (CKPT / "fullbody.pt").is_file():
+        pytest.skip("no committed checkpoints")
+    with _served(stall_after=40, stall_s=20.0) as server:
+        r = _live("--source", server.url, "--bvh", tmp_path / "dog.bvh", "--json", tmp_path / "s.json")
+    assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr[-2000:]
+    assert "sent no frame for 3.0 s after 40 frames" in r.stderr.strip().splitlines()[-1]
+    s = json.loads((tmp_path / "s.json").read_text())
+    assert s["camera_frames"] == 40 and 0 < s["frames"] <= 40
+    assert load_dog_bvh(tmp_path / "dog.bvh").n_frames > 30
+
+
+def test_preview_plays_after_kill_9(tmp_path):
+    """The preview is a fragmented H.264 mp4: a run killed mid-way leaves frames that decode."""
+    if not (CKPT / "fullbody.pt").is_file():
+        pytest.skip("no committed checkpoints")
+    import signal
+    import time
+
+    from sim.h264 import probe
+    out = tmp_path / "p.mp4"
+    p = subprocess.Popen([sys.executable, "-m", "sim.live", "--quiet", "--realtime", "--source",
+                          str(SESSIONS / "tennis_jump.jsonl"), "--video", str(out)],
+                         cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline and p.poll() is None:
+            if out.is_file() and probe(out)["frames"] >= 30:      # more than one 1 s fragment is out
+                break
+            time.sleep(0.3)
+        assert p.poll() is None, f"the run ended before it could be killed: {p.stderr.read()[-2000:]}"
+        p.send_signal(signal.SIGKILL)
+        p.wait(timeout=30)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    v = probe(out)
+    assert p.returncode == -signal.SIGKILL
+    assert (v["codec"], v["tag"]) == ("h264", "avc1") and v["frames"] >= 30
+
+
+def test_absent_webcam_and_no_display_are_one_line_errors(tmp_path):
+    import time
+    from pathlib import Path
+    if Path("/dev/video0").exists():
+        pytest.skip("a camera is attached")
+    t = time.monotonic()
+    r = _live("--source", "0")
+    elapsed = time.monotonic() - t
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1, r.stderr
+    assert lines[0].startswith("t2f-live: error: no camera at index 0: /dev/video0 does not exist")
+    assert elapsed < 3.0
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    r = subprocess.run([sys.executable, "-m", "sim.live", "--source", str(SESSIONS / "tennis_jump.jsonl"),
+                        "--viewer"], capture_output=True, text=True, cwd=ROOT, env=env, timeout=60)
+    assert r.returncode == 2 and r.stderr.strip().startswith("t2f-live: error: --viewer needs a display")
+    assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_receding_horizon_commits_early_and_keeps_walking():
+    """ReplanConfig(12): a window is planned once 12 new human frames are in (the dog follows
+    0.2 s behind, not a window), every chunk is 12 frames, and the whole motion still covers the
+    walk; the commit length is validated."""
+    from t2f.convention import FPS
+    from t2f.generator import Generator
+    from t2f.human import load_human
+    from t2f.transfer.stream import ReplanConfig, TransferStream
+    if not (CKPT / "fullbody.pt").is_file():
+        pytest.skip("no committed checkpoints")
+    for bad in (0, 31, 12.5, True):
+        with pytest.raises(ValueError, match="commit_frames must be an integer in 1..30"):
+            ReplanConfig(bad)
+    h = load_human(FIXTURES / "human" / "bandai_walk_excerpt.bvh")
+    n = 150                                            # 2.5 s
+    st = TransferStream(Generator(steps=4, runtime="torch"), replan=ReplanConfig(12))
+    for i in range(n):
+        for c in st.push(h.positions[i], i / FPS):
+            assert c.n_frames == 12 and c.first_frame + 12 == i + 1     # its last frame is the newest input
+    st.flush()
+    m = st.motion()
+    assert m.n_frames == n and np.isfinite(m.positions).all()
+    walked = np.linalg.norm(m.positions[-1, DOG.root, :2] - m.positions[0, DOG.root, :2])
+    human = np.linalg.norm(h.positions[n - 1, 0, :2] - h.positions[0, 0, :2])
+    assert walked > 0.5 * human
+
+
+VIEWER_SCRIPT = """
+import time, mujoco
+from sim.live.sinks import ViewerSink
+from sim.live.contract import LiveMeta, LiveResult, LiveStatus
+from t2f.dogmotion import load_dog_bvh
+from t2f.transfer.stream import DogChunk
+m = load_dog_bvh({bvh!r})
+s = ViewerSink()
+s.open(LiveMeta("x", 30.0, False))
+assert s.viewer.cam.type == mujoco.mjtCamera.mjCAMERA_TRACKING and s.viewer.cam.trackbodyid == s.dog_model.torso
+for k in range(0, 120, 32):
+    part = m.slice(k, min(k + 32, 120))
+    s.dog(DogChunk(part, k, k / 60, ("walk",) * part.n_frames))
+    s.status(LiveStatus(k / 60, 12.0, 110.0, 0.4, 30.0, "walk"))
+    time.sleep(0.5)
+rep = s.close(LiveResult(m, (), {{}}))
+assert s._text[0] == ("mode", "walk") and rep["viewer_frames"] > 0, rep
+print("ok", rep)
+"""
+
+
+def test_viewer_sink_on_a_virtual_display(tmp_path):
+    """The MuJoCo viewer sink on Xvfb (skipped where Xvfb is not installed): tracking camera on
+    the torso, the overlay text, frames shown from a thread of its own."""
+    import shutil
+    import time
+    if not shutil.which("Xvfb"):
+        pytest.skip("Xvfb is not installed")
+    display = f":{90 + os.getpid() % 100}"
+    xvfb = subprocess.Popen(["Xvfb", display, "-screen", "0", "1024x768x24"], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    try:
+        time.sleep(1.0)
+        env = {**os.environ, "DISPLAY": display, "MUJOCO_GL": "glfw"}
+        r = subprocess.run([sys.executable, "-c", VIEWER_SCRIPT.format(bvh=str(FIXTURES / "dog" / "D1_005_KAN01_001_excerpt.bvh"))],
+                           capture_output=True, text=True, cwd=ROOT, env=env, timeout=180)
+    finally:
+        xvfb.kill()
+        xvfb.wait()
+    assert r.returncode == 0 and r.stdout.startswith("ok"), r.stderr[-2000:]

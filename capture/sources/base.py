@@ -16,6 +16,11 @@ class SourceError(RuntimeError):
     """A source cannot be opened or read; the message is fit for the user."""
 
 
+class SourceStalledError(SourceError):
+    """A live camera stopped sending frames mid-run (unplugged, hung, network gone): the run
+    ends there, with what it has."""
+
+
 class SourceNotOpenError(SourceError):
     """read() or a property that needs the stream was used before open() or after close()."""
 

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 
 import cv2
@@ -40,6 +41,7 @@ class VideoFileSource(FrameSource):
         self._last_t = -1.0
         self._size: tuple[int, int] = (0, 0)
         self.frame_count = 0
+        self.truncated = False         # the file ended well before the frame count its header gives
 
     def _open_impl(self) -> None:
         p = self.path
@@ -81,6 +83,7 @@ class VideoFileSource(FrameSource):
         assert self._cap is not None
         ok, image = self._cap.read()
         if not ok or image is None:
+            self._check_complete()
             return None
         t = self._cap.get(cv2.CAP_PROP_POS_MSEC) / 1000.0
         if not t > self._last_t:       # missing or non-monotonic container timestamps
@@ -89,6 +92,17 @@ class VideoFileSource(FrameSource):
         frame = Frame(self._index, t, image, self._given_intrinsics)
         self._index += 1
         return frame
+
+    def _check_complete(self) -> None:
+        """Warn once (one line on stderr) when the file decodes fewer frames than its header
+        says: a copy cut short or a recording killed mid-write plays silently short otherwise.
+        The header's count may be an estimate (duration x fps), hence the slack."""
+        missing = self.frame_count - self._index
+        if self.truncated or missing <= max(2, 0.01 * self.frame_count):
+            return
+        self.truncated = True
+        print(f"warning: {self.path}: decoded {self._index} of the {self.frame_count} frames its header "
+              f"announces (truncated or damaged file?); using those {self._index}", file=sys.stderr)
 
     def _read_impl(self) -> Frame | None:
         frame, self._pending = self._pending, None

@@ -4,9 +4,10 @@ is given, as plain values.
 A sink never sees the pipeline, so it cannot depend on how the pipeline counts frames or
 keeps its state.  It is opened once with the run's ``LiveMeta``, then given every ``DogChunk``
 as it is generated (each stamped with the source-clock time of its first frame) and every
-``PreviewFrame`` (a camera image with the dog frame and mode of the same instant), and closed
-exactly once with the ``LiveResult`` -- also on Ctrl-C or a crash, since the pipeline closes
-from a ``finally`` -- returning the figures it wants in the stats.
+``PreviewFrame`` (a camera image with the dog frame and mode of the same instant, and the
+person in 2D and 3D), a ``LiveStatus`` after every input frame (the status line's figures),
+and closed exactly once with the ``LiveResult`` -- also on Ctrl-C or a crash, since the
+pipeline closes from a ``finally`` -- returning the figures it wants in the stats.
 """
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ from t2f.dogmotion import DogMotion
 from t2f.transfer.presets import Mode
 from t2f.transfer.stream import DogChunk
 
-__all__ = ["DogChunk", "LiveMeta", "LiveResult", "PreviewFrame", "Sink"]
+__all__ = ["DogChunk", "LiveMeta", "LiveResult", "LiveStatus", "PreviewFrame", "Sink"]
 
 
 @dataclass(frozen=True)
@@ -38,6 +39,20 @@ class PreviewFrame:
     image: np.ndarray           # BGR camera image with the landmarks drawn
     dog_positions: np.ndarray   # (27, 3) the dog at t_s, metres Z up
     mode: Mode                  # the mode of that dog frame
+    human: np.ndarray | None = None          # (19, 3) the 3D human at t_s, metres Z up; None: nobody
+    landmarks_px: np.ndarray | None = None   # (33, 2) the 2D landmarks in ``image``'s pixels
+
+
+@dataclass(frozen=True)
+class LiveStatus:
+    """The status line's figures at one input instant (``t_s``, source clock), given to every
+    sink after each input frame: for plots and overlays.  None: not measured yet."""
+    t_s: float
+    pose_ms: float              # the pose estimator on this frame (0 for a replayed one)
+    gen_ms: float | None        # the latest generated window
+    latency_s: float | None     # the latest dog frame: its output time minus its human frame's reading
+    input_fps: float | None     # frames read per wall second so far
+    mode: Mode | None           # the newest generated dog frame's mode
 
 
 @dataclass(frozen=True)
@@ -58,6 +73,9 @@ class Sink:
         pass
 
     def preview(self, frame: PreviewFrame) -> None:
+        pass
+
+    def status(self, status: LiveStatus) -> None:
         pass
 
     def close(self, result: LiveResult) -> dict:

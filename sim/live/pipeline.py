@@ -4,7 +4,10 @@ Stages talk through bounded queues.  Policy per source: a live camera *drops* th
 waiting frame when pose estimation falls behind (the dog follows the newest pose; drops are
 counted); a file or a recorded session *waits* (every frame is used, nothing is lost).  Memory
 never grows: the preview keeps at most PREVIEW_BUFFER_S of camera frames while the dog, 0.5 s
-behind by design, catches up.
+behind by design, catches up.  A paced run (a camera, --realtime) hands the stream every frame
+waiting in the queue before it plans again, so a receding horizon (t2f.transfer.stream.ReplanConfig)
+that fell behind commits them in one window and catches up; a file run as fast as it goes
+plans frame by frame, so its output never depends on timing.
 
 One clock: every time here is the source's own (HumanSample.t_s).  The dog chunks carry their
 start time on it (t2f.transfer.stream.DogChunk), so a camera image is paired with the dog
@@ -26,7 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from capture.types import HumanSample
-from sim.live.contract import DogChunk, LiveMeta, LiveResult, PreviewFrame, Sink
+from sim.live.contract import DogChunk, LiveMeta, LiveResult, LiveStatus, PreviewFrame, Sink
 from t2f.convention import FPS
 from t2f.transfer.stream import TransferStream
 
@@ -144,7 +147,19 @@ class Pipeline:
         except BaseException as e:  # surfaced by run()
             self.error = e
         finally:
-            self.q_cap.put(_STOP)
+            close = getattr(self.samples, "close", None)
+            if close is not None:       # a generator: its recording and source close now
+                try:
+                    close()
+                except Exception as e:
+                    self.error = self.error or e
+            while True:                 # a stopped consumer reads no more: do not wait on it
+                try:
+                    self.q_cap.put(_STOP, timeout=0.1)
+                    break
+                except queue.Full:
+                    if self.stop_event.is_set():
+                        break
 
     # ---- stage 2: transfer ------------------------------------------------------------------
     def run(self) -> Stats:
@@ -153,18 +168,32 @@ class Pipeline:
         th = threading.Thread(target=self._capture, name="capture", daemon=True)
         th.start()
         try:
-            while True:
+            ended = False
+            while not ended:
                 item = self.q_cap.get()
                 if item is _STOP:
                     break
-                s, wall = item
-                self._take(s, wall)
+                batch = [item]
+                while self.realtime:    # fallen behind the clock: one plan for every frame waiting
+                    try:                # (the stream commits them all at once, and catches up)
+                        nxt = self.q_cap.get_nowait()
+                    except queue.Empty:
+                        break
+                    if nxt is _STOP:
+                        ended = True
+                        break
+                    batch.append(nxt)
                 n_before = len(self.stream.window_ms)
-                for chunk in self.stream.push(s.positions, s.t_s):
+                for s, wall in batch:
+                    self._take(s, wall)
+                    self.stream.push(s.positions, s.t_s, generate=False)
+                for chunk in self.stream.generate():
                     self._emit(chunk)
                 self.stats.gen_ms += self.stream.window_ms[n_before:]
                 self._drain_previews(final=False)
                 self._status()
+                for s, _ in batch:
+                    self._sink_status(s)
                 if self.stop_event.is_set():
                     break
             if not self.stop_event.is_set():
@@ -190,7 +219,7 @@ class Pipeline:
         st.t_last_s = s.t_s
         self._walls.append((s.t_s, wall))
         if s.image is not None:
-            self._previews.append((s.t_s, s.image))
+            self._previews.append((s.t_s, s.image, s.positions, s.landmarks_px))
 
     def _emit(self, chunk: DogChunk) -> None:
         now = time.perf_counter()
@@ -219,11 +248,11 @@ class Pipeline:
         dog_t = self.chunks[-1].t_end_s if self.chunks else -np.inf
         while self._previews and (self._previews[0][0] <= dog_t or final
                                   or self._previews[-1][0] - self._previews[0][0] > PREVIEW_BUFFER_S):
-            t, img = self._previews.popleft()
+            t, img, human, landmarks = self._previews.popleft()
             dog = self.dog_at(t)
             if dog is None:
                 continue
-            frame = PreviewFrame(t, img, *dog)
+            frame = PreviewFrame(t, img, *dog, human=human, landmarks_px=landmarks)
             for sink in self._opened:
                 sink.preview(frame)
 
@@ -251,6 +280,17 @@ class Pipeline:
                 print(f"t2f-live: {type(sink).__name__} failed while closing: {type(e).__name__}: {e}",
                       file=sys.stderr)
         self._opened = []
+
+    def _sink_status(self, s: HumanSample) -> None:
+        """The latest figures, raw (plots and overlays draw their own curves)."""
+        st = self.stats
+        elapsed = time.perf_counter() - (st.t_first_wall or time.perf_counter())
+        status = LiveStatus(s.t_s, s.pose_ms, st.gen_ms[-1] if st.gen_ms else None,
+                            st.latency_s[-1] if st.latency_s else None,
+                            st.frames / elapsed if elapsed > 0.05 else None,
+                            self.chunks[-1].modes[-1] if self.chunks else None)
+        for sink in self._opened:
+            sink.status(status)
 
     def _status(self) -> None:
         if self.status is None:

@@ -9,7 +9,7 @@ import math
 
 from capture.cliutil import float_in, int_in, output_file, output_path
 
-__all__ = ["add_generator_args", "float_in", "gamma_arg", "int_in", "mode_arg", "output_file", "output_path",
+__all__ = ["add_generator_args", "add_runtime_arg", "float_in", "gamma_arg", "int_in", "mode_arg", "output_file", "output_path",
            "seed_arg", "steps_arg", "tau_arg", "threads_arg"]
 
 
@@ -21,6 +21,16 @@ def add_generator_args(p: argparse.ArgumentParser, threads: int = 1) -> None:
     p.add_argument("--threads", type=threads_arg, default=threads, help=f"torch threads (default {threads})")
     p.add_argument("--no-physics", action="store_true",
                    help="the paper's plain sampler, without physics guidance (t2f.physics)")
+
+
+def add_runtime_arg(p: argparse.ArgumentParser) -> None:
+    """--runtime torch|onnx: where the generator's networks run (t2f.runtime).  The default
+    (None) is the fastest installed; ``t2f.runtime.resolve_runtime`` says when it fell back."""
+    from t2f.runtime import RUNTIMES
+    p.add_argument("--runtime", default=None, choices=RUNTIMES,
+                   help="generator networks on ONNX Runtime (~1.5x faster on a CPU) or torch eager (the "
+                        "reference); default: onnx when onnxruntime is installed, else torch (with a note). "
+                        "Outputs agree to ~1e-5")
 
 
 # ------------------------------------------------------------------ argparse type= validators

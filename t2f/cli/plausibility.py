@@ -15,7 +15,7 @@ import numpy as np
 
 from capture.cliutil import doc_parser, fail, write_json
 from t2f.cli.score import PROG, fmt_num, write_text, collect_bvhs, load_clip
-from t2f.evaluation.floating import FLOAT_THRESHOLD_M, REAL_MAX_FRACTION, REAL_MAX_LONGEST_S, floating
+from t2f.evaluation.floating import FLOAT_THRESHOLD_M, REAL_MAX_FRACTION, REAL_MAX_LONGEST_S, airborne, floating
 
 PLAUSIBILITY_DOC = """t2f-eval plausibility: t2f-sim verdicts, residual forces and floating over a folder of dog BVHs.
 
@@ -88,10 +88,13 @@ def sim_row(name: str, path: Path, report: Path, log: Path, rc: int, wall: float
 
 
 def _float_figures(m) -> dict:
-    fl = floating(m)
+    """Floating from the BVH alone: off the floor at all (a ballistic flight included), and
+    hovering (off the floor longer than a throw of that height stays up, t2f.evaluation.floating)."""
+    fl, air = floating(m), airborne(m)
     return {"seconds": m.n_frames / float(m.fps), "floating_fraction": fl["fraction"],
             "floating_longest_s": fl["longest_s"], "paws_median_height_m": fl["paws_median_height_m"],
-            "floats": fl["fraction"] > REAL_MAX_FRACTION or fl["longest_s"] > REAL_MAX_LONGEST_S}
+            "floats": fl["fraction"] > REAL_MAX_FRACTION or fl["longest_s"] > REAL_MAX_LONGEST_S,
+            "hover_fraction": air["hover_fraction"], "airborne_ok": air["ok"]}
 
 
 def plausibility_summary(rows: list[dict], n_total: int) -> dict:
@@ -111,6 +114,8 @@ def plausibility_summary(rows: list[dict], n_total: int) -> dict:
                                     "max": float(res.max()), "n": len(res)}
     if fl:
         out["floating"] = {"fraction_max": max(r["floating_fraction"] for r in fl),
+                           "hover_fraction_max": max(r.get("hover_fraction", 0.0) for r in fl),
+                           "clips_not_ballistic": sum(not r.get("airborne_ok", True) for r in fl),
                            "longest_s_max": max(r["floating_longest_s"] for r in fl),
                            "clips_above_real": sum(bool(r["floats"]) for r in fl),
                            "real_max_fraction": REAL_MAX_FRACTION, "real_max_longest_s": REAL_MAX_LONGEST_S}
@@ -118,21 +123,23 @@ def plausibility_summary(rows: list[dict], n_total: int) -> dict:
 
 
 def _plausibility_line(r: dict) -> str:
-    fl = ("-", "-")
+    fl = ("-", "-", "-")
     if r.get("floating_fraction") is not None:
         mark = " float" if r["floats"] else ""
-        fl = (f"{100 * r['floating_fraction']:.1f}{mark}", f"{r['floating_longest_s']:.2f}")
+        hov = r.get("hover_fraction")
+        fl = (f"{100 * r['floating_fraction']:.1f}{mark}", f"{r['floating_longest_s']:.2f}",
+              "-" if hov is None else f"{100 * hov:.1f}" + ("" if r.get("airborne_ok", True) else " **hover**"))
     sec = fmt_num(r.get("seconds"), ".1f")
     if r["verdict"] == "error":
         msg = r.get("error", "").replace("|", "\\|")
-        return f"| {r['clip']} | {sec} | **error** | {msg} | | | | | {fl[0]} | {fl[1]} |"
+        return f"| {r['clip']} | {sec} | **error** | {msg} | | | | | {fl[0]} | {fl[1]} | {fl[2]} |"
     bad = ", ".join(f"{k} ({v})" for k, v in r["not_ok"].items()) or "-"
     rolled = r.get("upright_fraction") is not None
     fall = "never" if rolled and r.get("fall_time_s") is None else fmt_num(r.get("fall_time_s"), ".2f")
     v = r["verdict"] if r["verdict"] == "ok" else f"**{r['verdict']}**"
     return (f"| {r['clip']} | {sec} | {v} | {bad} | {fmt_num(r.get('residual_force_bw'))} "
             f"({fmt_num(r.get('residual_force_bw_p95'))}) | {fmt_num(r.get('penetration_max_cm'), '.2f')} "
-            f"| {fmt_num(r.get('paw_sliding_cm_s'), '.1f')} | {fall} | {fl[0]} | {fl[1]} |")
+            f"| {fmt_num(r.get('paw_sliding_cm_s'), '.1f')} | {fall} | {fl[0]} | {fl[1]} | {fl[2]} |")
 
 
 def plausibility_markdown(rows: list[dict], summary: dict, meta: dict) -> str:
@@ -146,13 +153,14 @@ def plausibility_markdown(rows: list[dict], summary: dict, meta: dict) -> str:
         lines += [(f"Residual root force over clips (body weights, each clip's mean): median {rf['median']:.3f}, "
                   f"p95 {rf['p95']:.3f}, max {rf['max']:.3f}."), ""]
     lines += [("| clip | s | verdict | not ok | residual F bw (p95) | penetration cm | paw slide cm/s | fall s "
-              "| floating % | longest float s |"),
-              "|---|---:|---|---|---:|---:|---:|---:|---:|---:|"]
+              "| floating % | longest float s | hovering % |"),
+              "|---|---:|---|---|---:|---:|---:|---:|---:|---:|---:|"]
     lines += [_plausibility_line(r) for r in rows]
     foot = ("verdict: ok / warn (a metric worse than 95 % of real MANN windows) / fail (worse than all) / error; "
             f"floating: no paw within {FLOAT_THRESHOLD_M * 100:.0f} cm of the floor, from the BVH (real dogs on "
             f"flat ground: <= {REAL_MAX_FRACTION * 100:.1f} %, <= {REAL_MAX_LONGEST_S:.1f} s; \"float\" marks a "
-            "clip above).")
+            "clip above); hovering: frames off the floor in stretches longer than a ballistic throw of their "
+            "rise allows (\"hover\" marks a clip with such a stretch).")
     return "\n".join(lines + ["", foot, ""])
 
 

@@ -2,7 +2,7 @@
 
 usage: t2f-retarget HUMAN.bvh|HUMAN.npz -o DOG.bvh [--mode MODE] [--gamma G] [--tau T]
                     [--seed N] [--steps K] [--start stand|sit] [--json METRICS.json] [--plot PLOT.png]
-                    [--no-physics]
+                    [--no-physics] [--runtime onnx|torch] [--threads T] [--rerun-save OUT.rrd]
 
 MODE is `auto` (default: chosen per moment from the human signal), a preset
 (walk, run, jump, sit, lie, puppeteer, look, nolook; combine with +, e.g. walk+puppeteer),
@@ -16,8 +16,8 @@ import sys
 from pathlib import Path
 
 from capture.cliutil import doc_parser, fail, write_json
-from t2f.cli.args import (GAMMA_RANGE, SEED_RANGE, STEPS_RANGE, gamma_arg, mode_arg, output_file, seed_arg,
-                          steps_arg, tau_arg, threads_arg)
+from t2f.cli.args import (GAMMA_RANGE, SEED_RANGE, STEPS_RANGE, add_runtime_arg, gamma_arg, mode_arg, output_file,
+                          seed_arg, steps_arg, tau_arg, threads_arg)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -35,12 +35,17 @@ def main(argv: list[str] | None = None) -> int:
                     help="the dog's pose before the first frame (from the MANN data; default stand)")
     ap.add_argument("--json", default=None, type=output_file, help="metrics JSON")
     ap.add_argument("--plot", default=None, type=output_file, help="top view, heights with mode bands, paw contacts")
+    ap.add_argument("--rerun-save", default=None, type=output_file, metavar="OUT.rrd",
+                    help="a Rerun recording of the human and the dog skeletons and the modes (`rerun OUT.rrd`)")
     ap.add_argument("--no-footlock", action="store_true", help="no paw pinning (t2f.footlock)")
     ap.add_argument("--no-smooth", action="store_true", help="no temporal smoothing (t2f.smooth)")
     ap.add_argument("--no-physics", action="store_true",
                     help="the paper's plain sampler: no physics guidance of stage 2 (t2f.physics)")
     ap.add_argument("--threads", type=threads_arg, default=1,
-                    help="torch threads (default 1: one core for each role; 2 gain nothing here and collapse when the other core is busy)")
+                    help="torch threads outside the networks, which always run on one, so the BVH is the same "
+                         "for any count (default 1: one core for each role; 2 gain nothing here and collapse "
+                         "when the other core is busy)")
+    add_runtime_arg(ap)
     ap.add_argument("--checkpoints", default=None, help="folder with trajectory.pt and fullbody.pt")
     a = ap.parse_args(argv)
 
@@ -51,6 +56,7 @@ def main(argv: list[str] | None = None) -> int:
     from t2f.generator import Generator
     from t2f.human import load_human
     from t2f.transfer.modes import parse_mode_spec
+    from t2f.runtime import note
     from t2f.transfer.retarget import plot_retarget, retarget
     torch.set_num_threads(a.threads)
     if not 0.0 <= a.tau <= 1.0:
@@ -60,9 +66,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         parse_mode_spec(a.mode)
         human = load_human(a.human)
-        gen = Generator.from_dir(a.checkpoints, steps=a.steps, tau=a.tau, physics=not a.no_physics)
+        gen = Generator.from_dir(a.checkpoints, steps=a.steps, tau=a.tau, physics=not a.no_physics,
+                                 runtime=a.runtime)
     except (FileNotFoundError, BvhError, ValueError) as e:
         fail("t2f-retarget", str(e))
+    note("t2f-retarget", gen.runtime_note)
     if human.n_frames < 2:
         fail("t2f-retarget", f"{a.human}: clip too short ({human.n_frames} frames)")
 
@@ -92,6 +100,13 @@ def main(argv: list[str] | None = None) -> int:
         write_json(a.json, m)
     if a.plot:
         plot_retarget(res, human, a.plot, title=Path(a.human).name)
+    if a.rerun_save:
+        from t2f.rerun_log import close_recording, open_recording, send_dog, send_human
+        rec = open_recording("t2f-retarget", a.rerun_save, camera=False)
+        send_human(rec, human.positions, 0.0, human.fps)
+        send_dog(rec, res.dog.positions, 0.0, list(res.stream.modes))
+        close_recording(rec)
+        print(f"wrote {a.rerun_save} (Rerun: {res.dog.n_frames} dog frames)")
     return 0
 
 

@@ -34,7 +34,7 @@ from capture.cliutil import doc_parser, fail, write_json
 from t2f.cli.args import add_generator_args
 from t2f.convention import FPS
 from t2f.data import SHARED_DIR
-from t2f.evaluation.table import human_clip_paths, markdown, plot_table, ratios, row_of
+from t2f.evaluation.table import frame_weighted_sliding, human_clip_paths, markdown, plot_table, ratios, row_of
 
 PROG = "t2f-eval"
 DEFAULT_CLIPS = SHARED_DIR / "data" / "human"
@@ -126,9 +126,12 @@ def cmd_table(a) -> int:
         rows.insert(1, row_of("ours_reconstruct", scorer, rec, time.perf_counter() - t))
         save()
         t = time.perf_counter()
-        ours = {k: retarget(gen, h, mode="auto", gamma=1.0, seed=a.seed).dog
-                for k, h in tqdm(humans.items(), desc="ours (retarget)", unit="clip")}
-        rows.append(row_of("ours_retarget", scorer, ours, time.perf_counter() - t))
+        res = {k: retarget(gen, h, mode="auto", gamma=1.0, seed=a.seed)
+               for k, h in tqdm(humans.items(), desc="ours (retarget)", unit="clip")}
+        ours = {k: r.dog for k, r in res.items()}
+        raw = {k: r.stream.motion(post=False) for k, r in res.items()}
+        rows.append(row_of("ours_retarget", scorer, ours, time.perf_counter() - t,
+                           raw_foot_sliding_m_s=frame_weighted_sliding(raw)))
     except KeyboardInterrupt:
         save()
         print(f"{PROG} table: interrupted; {len(rows)} rows written" + (f" to {a.json}" if a.json else ""), file=sys.stderr)

@@ -117,13 +117,16 @@ VIDEO_CONTENT = {
 
 def _plaus_line(name: str, t) -> str:
     if not t:
-        return f"| {name} | - | - | - | - | - |"
+        return f"| {name} | - | - | - | - | - | - |"
     c, sm = t["summary"]["counts"], t["summary"]
     rf = sm.get("residual_force_bw") or {}
     fr = [r["floating_fraction"] for r in t["rows"] if r.get("floating_fraction") is not None]
+    hv = [r.get("hover_fraction", float("nan")) for r in t["rows"] if r.get("floating_fraction") is not None]
+    hover = "-" if not hv or any(h != h for h in hv) else (
+        f"{100 * max(hv):.1f} % ({sum(not r.get('airborne_ok', True) for r in t['rows'])} clips not ballistic)")
     return (f"| {name} | {sm['done']} | ok {c['ok']}, warn {c['warn']}, fail {c['fail']}, error {c['error']} | "
             f"{_f(rf.get('median'), '.3f')} / {_f(rf.get('max'), '.3f')} | {100 * max(fr, default=0.0):.0f} % | "
-            f"{sum(f > 0.05 for f in fr)} |")
+            f"{sum(f > 0.05 for f in fr)} | {hover} |")
 
 
 def dog_section(d: Path) -> list[str]:
@@ -150,7 +153,14 @@ def dog_section(d: Path) -> list[str]:
         if rh and rc:
             out += [f"| FID ours / baseline | {rh[3]:.2f} / {rh[4]:.2f} = **{rh[0]:.2f}** | {rc[3]:.2f} / {rc[4]:.2f} = **{rc[0]:.2f}** | <= 0.5 |",
                     f"| foot sliding ours / GT | {rh[1]:.2f}x | {rc[1]:.2f}x | <= 1.4x |",
-                    f"| paw acceleration median ours / GT | {rh[2]:.2f}x | {rc[2]:.2f}x | <= 2x |", ""]
+                    f"| paw acceleration median ours / GT | {rh[2]:.2f}x | {rc[2]:.2f}x | <= 2x |"]
+            raw = [next((x.get("raw_foot_sliding_m_s") for x in t["rows"] if x["name"] == "ours_retarget"), None)
+                   for t in (t_h, t_c)]
+            gts = [next(x["foot_sliding_m_s"] for x in t["rows"] if x["name"] == "gt_validation") for t in (t_h, t_c)]
+            if all(r is not None for r in raw):
+                out.append(f"| raw network output's sliding (no smoothing, pinning or grounding) | {raw[0]:.3f} m/s "
+                           f"({raw[0] / gts[0]:.2f}x) | {raw[1]:.3f} m/s ({raw[1] / gts[1]:.2f}x) | - |")
+            out.append("")
     tr = {k: _load(d, f) for k, f in (("human", "transfer.json"), ("check", "transfer_check.json"))}
     if all(tr.values()):
         def passed(t):
@@ -159,11 +169,12 @@ def dog_section(d: Path) -> list[str]:
         out += [f"`t2f-eval transfer` behaviour checks (each with the whole-dog check): human {passed(tr['human'])} pass, "
                 f"human_check {passed(tr['check'])} ([the check set's table](results/transfer_check.md)).", ""]
     out += ["| `t2f-eval plausibility` | clips | t2f-sim verdicts | residual force median / max (body weights) | "
-            "most frames off the floor | clips over 5 % off the floor |", "|---|---|---|---|---|---|",
+            "most frames off the floor | clips over 5 % off the floor | most frames hovering (off the floor "
+            "longer than ballistic) |", "|---|---|---|---|---|---|---|",
             _plaus_line("human (tuning)", p["human"]), _plaus_line("human_check (untuned)", p["check"]),
             _plaus_line("videos + demo (`t2f-live`)", p["live"]), "",
             "Goals: no fail, residual force median <= 0.10 and max <= 0.35; at most 5 % of frames with no paw "
-            "within 3 cm of the floor.", ""]
+            "within 3 cm of the floor outside ballistic flights (a jump's flight is off the floor by nature).", ""]
     vm = _load(d, "video_modes.json")
     videos = vm["videos"] if vm else {f.stem[len("live_"):]: _load(d, f.name) for f in sorted(d.glob("live_*.json"))}
     if videos:

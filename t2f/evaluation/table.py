@@ -29,6 +29,13 @@ def human_clip_paths(folder: Path) -> list[Path]:
     return paths
 
 
+def frame_weighted_sliding(motions: dict) -> float:
+    """Foot sliding (m/s) over clips, each weighted by its frames (as the rows')."""
+    from t2f.metrics import foot_sliding
+    frames = np.array([m.n_frames for m in motions.values()], dtype=float)
+    return float(np.sum(frames * [foot_sliding(m) for m in motions.values()]) / max(frames.sum(), 1.0))
+
+
 def row_of(name: str, scorer, motions: dict, wall: float, **extra) -> dict:
     from t2f.metrics import foot_sliding
     fid, n_win = scorer.fid(motions.values())
@@ -80,6 +87,12 @@ def markdown(rows: list[dict], meta: dict) -> str:
         lines.append(f"- GT row: FID of the training clips vs the validation reference (first vs second half "
                      f"of each validation clip: {gt.get('fid_val_half_split', float('nan')):.3f}); foot sliding "
                      f"of the validation clips (training clips: {gt.get('train_foot_sliding_m_s', float('nan')):.3f})")
+    ours = next((r for r in rows if r["name"] == "ours_retarget" and "raw_foot_sliding_m_s" in r), None)
+    if ours is not None and gt is not None:
+        raw = ours["raw_foot_sliding_m_s"]
+        lines.append(f"- ours (retarget), the raw network output (no smoothing, paw pinning or grounding, as "
+                     f"`--no-smooth --no-footlock`): foot sliding {raw:.3f} m/s "
+                     f"({raw / max(gt['foot_sliding_m_s'], 1e-12):.2f}x GT)")
     for k, v in meta.get("ratios", {}).items():
         what = "retarget FID, ours / baseline" if k.startswith("fid") else "foot sliding, ours retarget / GT"
         lines.append(f"- {what}: {v['value']:.2f} (goal <= {v['goal_max']}; paper "

@@ -7,6 +7,8 @@ short performer, or BlazePose's fixed-size skeleton, sit and jump alike:
 """
 from __future__ import annotations
 
+import functools
+
 from dataclasses import dataclass, field, replace
 
 # Table 1 of the paper
@@ -165,6 +167,19 @@ class Mode(str):
     def with_base(self, base: str) -> "Mode":
         """The same modifiers on another behaviour (walk+puppeteer -> jump+puppeteer)."""
         return Mode("+".join((base, *self.modifiers)))
+
+
+@functools.lru_cache(maxsize=64)
+def forced(p: Preset) -> Preset:
+    """``p`` as the user forces it (--mode sit, --mode 2:5=lie): a pose the human is not in.
+    The automatic modes read sitting and lying from the performer's pelvis, so the dog's
+    height follows the human down; forced, the dog takes the preset's pose whatever the
+    human does (a sit on a walking clip sits), held through both stages as begging is, and
+    in place: a sitting or lying dog does not travel (it still turns with the human)."""
+    h = p.root_height
+    if h is None or h.upright:
+        return p
+    return replace(p, gamma=0.0, root_height=HeightMap(h.big_m_q, h.big_m_q, 1.0, held=True))
 
 
 def parse_preset(spec: str) -> Preset:

@@ -11,10 +11,14 @@ Mapping (the paper's "Human to Quadruped Motion Transfer"):
   retargeting offset, ``default_poses.npz: head_offset``, see ``t2f-data poses``);
 * root height (sit / lie / jump) and front-paw heights (puppeteer) by inpainting
   (t2f.transfer.heights).
-Latency: a window needs human frames up to its last frame, i.e. 0.5 s of future + compute.
+Latency: a whole window needs human frames up to its last frame, i.e. 0.5 s of future +
+compute.  Live, a receding horizon (``ReplanConfig``) plans each window on the human frames
+there are, extrapolated past the newest, commits only its first frames and plans again: the dog
+then follows ``commit_frames`` behind instead of a window.
 """
 from __future__ import annotations
 
+import copy
 import functools
 import time
 from dataclasses import dataclass
@@ -25,6 +29,7 @@ from t2f.convention import FPS
 from t2f.dogmotion import DogMotion, root_heading
 from t2f.features import CONTEXT, WINDOW
 from t2f.footlock import lock_feet
+from t2f.ground import ground
 from t2f.generator import Generator, WindowRequest
 from t2f.rollout import POSES_FILE, Rollout, default_pose
 from t2f.rotations import axis_angle_matrix, yaw_matrix
@@ -33,14 +38,9 @@ from t2f.smooth import smooth_motion
 from t2f.transfer.features import human_features
 from t2f.transfer.heights import inpaint_targets
 from t2f.transfer.modes import AutoMode, parse_mode_spec, signals
-from t2f.transfer.presets import Mode, Preset, parse_preset
+from t2f.transfer.presets import Mode, Preset, forced, parse_preset
+from t2f.transfer.reach import capped_target
 
-#: the dog is never asked to cover more than this per window (m/s): a target beyond it (a
-#: human sprinting or walking backwards, a tracking jump) is pulled in, and the path catches
-#: up later.  The fastest gait in the data: MANN's root speed over 0.5 s is below 2.8 m/s 99 %
-#: of the time (p99.9 4.4 m/s); asked for more, the model skates (Bandai run at 3.2 m/s: paws
-#: sliding 0.62 m/s; at 2.7 m/s 0.56 m/s)
-MAX_TARGET_SPEED_M_S = 2.8
 #: the human features of a window are computed over this much of the latest input (s)
 HISTORY_S = 120.0
 #: nor to turn more than this per window (31 frames): in MANN, an upright dog turns at most
@@ -58,6 +58,39 @@ HEAD_PITCH_RANGE_RAD = (np.radians(-80.0 - 2.0), np.radians(69.0 - 2.0))
 #: resampled when its root falls below this (t2f.generator.WindowRequest.min_root_z): the 5th
 #: percentile of MANN's root height while moving at 0.3-9 m/s is 0.39-0.41 m
 STANDING_FLOOR_M = 0.36
+#: the new frames of a window (after its CONTEXT frames): what a whole-window commit keeps
+NEW_FRAMES = WINDOW - CONTEXT
+#: t2f-live's commit (frames at 60 fps): 12 frames = 0.2 s between plans, 5 windows a second
+LIVE_COMMIT_FRAMES = 12
+
+
+@dataclass(frozen=True)
+class ReplanConfig:
+    """How much of each planned window is kept.  Every window is generated 32 frames long; only
+    its first ``commit_frames`` new frames are committed, and the next window is planned from
+    them on the newest human frames (a receding horizon).  Frames past the newest human frame
+    are the newest pose moved on at the human's root velocity over the last ``velocity_s``.
+
+    30 (the default) commits whole windows once their human frames are all in: the paper's
+    sampler and offline retargeting.  Fewer: a window is planned as soon as ``commit_frames``
+    new human frames are in, so the dog follows that much behind the person (12 frames: 0.2 s)
+    at the cost of 30 / commit_frames windows for every 30 frames.  When the caller pushes
+    several frames before generating (``push(..., generate=False)``: a live run that fell
+    behind), a window commits every frame that is in, up to 30, so it catches up."""
+    commit_frames: int = NEW_FRAMES
+    velocity_s: float = 0.2
+
+    def __post_init__(self) -> None:
+        if isinstance(self.commit_frames, bool) or int(self.commit_frames) != self.commit_frames \
+                or not 1 <= self.commit_frames <= NEW_FRAMES:
+            raise ValueError(f"commit_frames must be an integer in 1..{NEW_FRAMES} (frames at {FPS} fps); "
+                             f"got {self.commit_frames!r}")
+        if not (isinstance(self.velocity_s, (int, float)) and 1.0 / FPS <= self.velocity_s <= 2.0):
+            raise ValueError(f"velocity_s must be within {1.0 / FPS:.3f}..2 s; got {self.velocity_s!r}")
+
+    @property
+    def replanning(self) -> bool:
+        return self.commit_frames < NEW_FRAMES
 
 
 @dataclass(frozen=True)
@@ -81,11 +114,14 @@ class DogChunk:
 
 
 def postprocess(m: DogMotion, smooth: bool, footlock: bool) -> DogMotion:
-    """Temporal smoothing (t2f.smooth), then planted paws pinned (t2f.footlock)."""
+    """Temporal smoothing (t2f.smooth), then the whole dog on the floor or in a ballistic
+    flight (t2f.ground) and planted paws pinned (t2f.footlock)."""
     if smooth:
         m = smooth_motion(m)
     if footlock:
-        m = lock_feet(m)
+        # grounded again after pinning: a pin held back by a leg at full stretch can lift the
+        # dog's lowest paw off the floor
+        m = ground(lock_feet(ground(m, lift=False)))
     return m
 
 
@@ -103,8 +139,9 @@ def head_offset() -> np.ndarray:
 class TransferStream:
     def __init__(self, gen: Generator, mode: str = "auto", gamma: float | None = None,
                  seed: int = 0, start: str = "stand", look: bool | None = None, footlock: bool = True,
-                 smooth: bool = True):
+                 smooth: bool = True, replan: ReplanConfig | None = None):
         self.gen, self.seed, self.footlock, self.smooth = gen, seed, footlock, smooth
+        self.replan = replan or ReplanConfig()
         self.whole, self.ranges = parse_mode_spec(mode)
         self.gamma_override, self.look_override = gamma, look
         self.ro = Rollout(gen, default_pose(start), seed)
@@ -127,10 +164,11 @@ class TransferStream:
         self._absent = 0                             # frames in a row with nobody in view
 
     # ---- input ----------------------------------------------------------------------------
-    def push(self, pos: np.ndarray | None, t: float) -> list[DogChunk]:
+    def push(self, pos: np.ndarray | None, t: float, generate: bool = True) -> list[DogChunk]:
         """One human frame (19, 3) world metres Z up, or None when nobody is in view, at time
         ``t`` seconds of the source's clock (any rate: resampled to FPS).  Returns the dog frames
-        completed."""
+        completed (none with ``generate=False``: :meth:`generate` does it later, for all the
+        frames pushed meanwhile)."""
         if self._last_t is None:
             self.h.append(None if pos is None else np.asarray(pos, dtype=np.float64))
             self._first_t = t
@@ -146,6 +184,10 @@ class TransferStream:
                     self.h.append((1 - w) * np.asarray(self._last_pos) + w * np.asarray(pos))
             self._last_t, self._last_pos = t, pos
         self.n_human_frames = len(self.h)
+        return self._generate_ready() if generate else []
+
+    def generate(self) -> list[DogChunk]:
+        """The dog frames the human frames pushed so far complete."""
         return self._generate_ready()
 
     def _t0(self) -> float:
@@ -159,6 +201,10 @@ class TransferStream:
         """Finish: hold the last human frame to complete the final window."""
         out = []
         n_real = len(self.h)
+        if self.replan.replanning:       # the last plan is extrapolated already
+            while self.ro.n_frames < n_real:
+                out.append(self._window(min(n_real - self.ro.n_frames, NEW_FRAMES)))
+            return out
         while self.ro.n_frames < n_real:
             self.h.append(self.h[-1] if self.h else None)
             out += self._generate_ready()
@@ -177,20 +223,34 @@ class TransferStream:
     # ---- windows ---------------------------------------------------------------------------
     def _generate_ready(self) -> list[DogChunk]:
         out = []
-        while len(self.h) >= self.ro.n_frames - CONTEXT + WINDOW:
-            first = self.ro.n_frames
-            req = self._request(first - CONTEXT)
-            t0 = time.perf_counter()
-            new = self.ro.step(req)
-            self.window_ms.append(1000 * (time.perf_counter() - t0))
-            out.append(DogChunk(new, first, self.time_of(first), tuple(self.modes[first:first + new.n_frames])))
+        # whole windows (commit 30): once all 30 new frames' human frames are in
+        while len(self.h) - self.ro.n_frames >= self.replan.commit_frames:
+            out.append(self._window(min(len(self.h) - self.ro.n_frames, NEW_FRAMES)))
         return out
+
+    def _window(self, keep: int) -> DogChunk:
+        """Plan the next window, commit its first ``keep`` new frames.  Whatever was decided
+        for the frames after them (modes, path: from extrapolated human frames) is undone, so
+        the next plan decides them again on real ones."""
+        first = self.ro.n_frames
+        req, snap = self._request(first - CONTEXT, first + keep)
+        t0 = time.perf_counter()
+        new = self.ro.step(req, keep=keep)
+        self.window_ms.append(1000 * (time.perf_counter() - t0))
+        chunk = DogChunk(new, first, self.time_of(first), tuple(self.modes[first:first + keep]))
+        end = first + keep
+        if len(self.modes) > end or len(self.path) > end:
+            del self.modes[end:], self.path[end:]
+            self.auto, self._absent = snap
+        return chunk
 
     def _human_array(self, n: int) -> np.ndarray | None:
         """First n human frames with gaps (no person) filled by the last seen pose (before the
-        first person: that person's first pose).  Kept in a growing buffer, filled once per
-        frame, so a long session does not cost more per window."""
-        while self._first is None and self._scanned < n:
+        first person: that person's first pose); frames past the newest are extrapolated
+        (:meth:`_extrapolate`).  Kept in a growing buffer, filled once per real frame, so a
+        long session does not cost more per window."""
+        real = min(n, len(self.h))
+        while self._first is None and self._scanned < real:
             if self.h[self._scanned] is not None:
                 self._first = self._scanned
             self._scanned += 1
@@ -200,14 +260,26 @@ class TransferStream:
             grown = np.empty((max(n, 2 * self._buf.shape[0], 1024), 19, 3))
             grown[:self._n_filled] = self._buf[:self._n_filled]
             self._buf = grown
-        for i in range(self._n_filled, n):
+        for i in range(self._n_filled, real):
             p = self.h[i]
             if p is not None:
                 self._buf[i] = p
             else:
                 self._buf[i] = self.h[self._first] if i <= self._first else self._buf[i - 1]
-        self._n_filled = max(self._n_filled, n)
+        self._n_filled = max(self._n_filled, real)
+        if n > real:
+            self._buf[real:n] = self._extrapolate(real, n - real)
         return self._buf[:n]
+
+    def _extrapolate(self, real: int, n: int) -> np.ndarray:
+        """(n, 19, 3) the newest pose (frame ``real - 1``) moved on at the body's mean horizontal
+        velocity over the last ``velocity_s``: a walking person walks on, a still one stays."""
+        last = self._buf[real - 1]
+        k = min(int(round(self.replan.velocity_s * FPS)), real - 1 - (self._first or 0))
+        v = (last[:, :2] - self._buf[real - 1 - k, :, :2]).mean(0) / k if k > 0 else np.zeros(2)
+        out = np.repeat(last[None], n, axis=0)
+        out[..., :2] += np.arange(1, n + 1)[:, None, None] * v
+        return out
 
     def _update_modes(self, feats, upto: int) -> None:
         sig = signals(feats, FPS)
@@ -218,7 +290,8 @@ class TransferStream:
             if self.whole is not None:
                 m = self.whole
             m = self._range_mode(i) or m
-            if self.h[i] is None:     # nobody in view: a moment keeps the mode, longer is idle
+            if self.h[min(i, len(self.h) - 1)] is None:   # nobody in view (extrapolated: as the newest):
+                # a moment keeps the mode, longer is idle
                 self._absent += 1
                 gone = self._absent >= ABSENT_IDLE_S * FPS
                 m = "idle" if gone else (self.modes[-1] if self.modes else "walk")
@@ -232,6 +305,12 @@ class TransferStream:
                     if self.modes[j].is_gait and self._range_mode(j) is None:
                         self.modes[j] = self.modes[j].with_base("jump")
                 self.auto.took_off = None
+
+    def _preset(self, i: int) -> Preset:
+        """Frame i's preset; as forced (presets.forced) where the user chose the mode (--mode
+        MODE or a START:END=MODE range)."""
+        p = preset_for(self.modes[i])
+        return forced(p) if self.whole is not None or self._range_mode(i) is not None else p
 
     def _range_mode(self, i: int) -> str | None:
         """The mode the user gave for frame i (--mode START:END=MODE; the last range wins)."""
@@ -247,34 +326,36 @@ class TransferStream:
             if not self.path:
                 self.path.append(self.dog0_xy.copy())
                 continue
-            g = self.gamma_override or preset_for(self.modes[i]).gamma
+            g = self.gamma_override or self._preset(i).gamma
             d = feats.root_xy[i - o] - feats.root_xy[i - 1 - o]
             self.path.append(self.path[-1] + g * (r @ d))
 
-    def _request(self, s: int) -> WindowRequest:
+    def _request(self, s: int, commit_end: int) -> tuple[WindowRequest, tuple]:
+        """The request of the window starting at frame s, and the mode classifier's state after
+        frame ``commit_end - 1`` (the last frame it commits: see _window)."""
         ctx = self.ro.context()
         last = s + WINDOW - 1
         human = self._human_array(s + WINDOW)
         if human is None:  # nobody seen yet: stay put, look ahead
+            snap = (copy.copy(self.auto), self._absent)
             while len(self.modes) < s + WINDOW:
                 self.modes.append(Mode("idle"))
             return WindowRequest(ctx.positions, ctx.rotations, ctx.contacts,
                                  target_xy=ctx.positions[-1, DOG.root, :2],
-                                 target_heading=float(root_heading(ctx.rotations[-1, DOG.root])))
+                                 target_heading=float(root_heading(ctx.rotations[-1, DOG.root]))), snap
         # features (and their calibration: standing height, neutral head pitch, floor level)
         # over the last HISTORY_S only, so a long live session costs the same per window
         self._o = max(0, s + WINDOW - int(HISTORY_S * FPS))
         feats = human_features(human[self._o:])
         s_o, last_o = s - self._o, last - self._o       # the window in feats' frames
+        self._update_modes(feats, commit_end)
+        snap = (copy.copy(self.auto), self._absent)
         self._update_modes(feats, s + WINDOW)
         self._update_path(feats, s + WINDOW)
         cur = ctx.positions[-1, DOG.root, :2]
         tgt = self.path[last]
-        d = tgt - cur
-        reach = MAX_TARGET_SPEED_M_S * (WINDOW - 1) / FPS
-        if np.linalg.norm(d) > reach:
-            tgt = cur + d * (reach / np.linalg.norm(d))
-        presets = [preset_for(m) for m in self.modes[s:s + WINDOW]]
+        tgt = capped_target(cur, tgt, float(root_heading(ctx.rotations[-1, DOG.root])), (WINDOW - 1) / FPS)
+        presets = [self._preset(i) for i in range(s, s + WINDOW)]
         heading = float(feats.heading[last_o] + self.dheading)
         cur_h = float(root_heading(ctx.rotations[-1, DOG.root]))
         turn = (heading - cur_h + np.pi) % (2 * np.pi) - np.pi
@@ -293,4 +374,4 @@ class TransferStream:
             req.head_rot = yaw_matrix(yaw) @ axis_angle_matrix("Y", -pitch) @ self.offset
         req.inpaint = inpaint_targets(feats, presets, s - self._o, float(ctx.positions[-1, DOG.root, 2]),
                                       lambda i: preset_for(self.modes[i + self._o]).propagate_jump)
-        return req
+        return req, snap

@@ -1,0 +1,38 @@
+"""How far one window may ask the dog to go: the speeds a real dog covers with planted paws.
+
+A target beyond them (a human sprinting, a performer walking backwards, a tracking jump) is
+pulled in, and the path catches up later.  Both caps come from the data, MANN's root speed
+over 0.5 s (46 clips, 26.7 min; ``/tmp`` script in the closing note of issue 17):
+
+* any direction: 1.23 m/s is its 95th percentile (2.08 m/s the 98th, 2.72 m/s the 99th):
+  faster gaits are rare in the data, and the shipped generator's are not ones a dog could
+  run.  Its residual root force in t2f-sim (the force no paw provides, body weights; MANN's
+  own windows: 95 % below 0.23) on the two runs of ../shared/data/human, by the speed cap:
+  2.8 m/s 0.84-1.05, 2.0 m/s 0.40-0.65, 1.6 m/s 0.30-0.37, 1.2 m/s 0.08.  So a sprint
+  becomes a brisk trot;
+* backwards (against the dog's heading): a dog backs up slowly, faster than 0.3 m/s in 0.4 %
+  of MANN's time.  A human walking backwards at 1 m/s made the dog moonwalk, paws sliding
+  0.89 m/s (human_check walk-back clips).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+MAX_SPEED_M_S = 1.25
+MAX_BACKWARD_M_S = 0.3
+
+
+def capped_target(cur_xy: np.ndarray, tgt_xy: np.ndarray, heading_rad: float, seconds: float) -> np.ndarray:
+    """``tgt_xy`` pulled in so that going there from ``cur_xy`` in ``seconds`` keeps within
+    MAX_SPEED_M_S, and within MAX_BACKWARD_M_S against ``heading_rad`` (the dog's facing)."""
+    cur, d = np.asarray(cur_xy, float), np.asarray(tgt_xy, float) - np.asarray(cur_xy, float)
+    fwd = np.array([np.cos(heading_rad), np.sin(heading_rad)])
+    along = float(d @ fwd)
+    back = MAX_BACKWARD_M_S * seconds
+    if along < -back:
+        d = d - (along + back) * fwd
+    reach = MAX_SPEED_M_S * seconds
+    n = float(np.linalg.norm(d))
+    if n > reach:
+        d = d * (reach / n)
+    return cur + d
