@@ -403,3 +403,40 @@ def test_viewer_sink_on_a_virtual_display(tmp_path):
         xvfb.kill()
         xvfb.wait()
     assert r.returncode == 0 and r.stdout.startswith("ok"), r.stderr[-2000:]
+
+
+def test_live_drives_a_rig_through_a_pty(tmp_path):
+    """t2f-live --rig end to end: real serial bytes through a pty reach the other end as Maestro
+    commands, and the stats JSON says what the bus sent (issue 15)."""
+    import pty
+    import threading
+    master, slave = pty.openpty()
+    got = bytearray()
+    done = threading.Event()
+
+    def read():
+        import select
+        while not done.is_set():
+            r, _, _ = select.select([master], [], [], 0.2)
+            if r:
+                try:
+                    got.extend(os.read(master, 65536))
+                except OSError:
+                    return
+    t = threading.Thread(target=read, daemon=True)
+    t.start()
+    try:
+        r = _live("--source", SESSIONS / "tennis_jump.jsonl", "--rig", ROOT / "drivers" / "example_rig.toml",
+                  "--port", os.ttyname(slave), "--protocol", "maestro", "--json", tmp_path / "s.json",
+                  "--bvh", tmp_path / "d.bvh")
+    finally:
+        done.set()
+        t.join(2)
+        os.close(slave)
+        os.close(master)
+    assert r.returncode == 0, r.stderr[-2000:]
+    rig = json.loads((tmp_path / "s.json").read_text())["rig"]
+    assert rig["updates"] > 50 and rig["port_errors"] == 0 and rig["dropped"] == 0
+    assert len(got) == rig["bytes_sent"] > 0
+    # Maestro: set-target (0x84) or set-multiple-targets (0x9F) commands, servo values in 1/4 us
+    assert got.count(0x84) + got.count(0x9F) >= rig["updates"]

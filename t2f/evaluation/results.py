@@ -97,7 +97,7 @@ def table3_section(t) -> list[str]:
     if "ours_retarget" in rows and "baseline_retarget" in rows and "gt_validation" in rows:
         fr = rows["ours_retarget"]["fid"] / rows["baseline_retarget"]["fid"]
         sr = rows["ours_retarget"]["foot_sliding_m_s"] / rows["gt_validation"]["foot_sliding_m_s"]
-        out += ["", f"Ours / baseline FID = {fr:.2f} (goal <= 0.56, paper 0.56); ours / GT foot sliding = {sr:.2f} "
+        out += ["", f"Ours / baseline FID = {fr:.2f} (goal <= 0.5, paper 0.56); ours / GT foot sliding = {sr:.2f} "
                 f"(goal <= 1.4, paper 1.38).", ""]
     return out + ["![table 3](img/table3.png)", ""]
 
@@ -194,8 +194,10 @@ def dog_section(d: Path) -> list[str]:
 def bench_section(g, live) -> list[str]:
     out = []
     if g:
+        phys = {True: ", physics guidance on", False: ", no physics guidance"}.get(g.get("physics"), "")
         out += ["## Speed on this 2-core CPU (`make bench`)", "",
-                f"Generator, batch 1, {g['ddim_steps']} DDIM steps, {g['threads']} torch thread(s), median of {g['windows']} windows "
+                f"Generator, batch 1, {g['ddim_steps']} DDIM steps, {g['threads']} torch thread(s), runtime "
+                f"{g.get('runtime', 'torch')}{phys}, median of {g['windows']} windows "
                 f"(stage 1 {g['stage1_params']:,} parameters, stage 2 {g['stage2_params']:,}):", "",
                 "| | p50 ms | p90 ms |", "|---|---|---|",
                 f"| stage 1 | {g['stage1_ms_p50']:.1f} | {g['stage1_ms_p90']:.1f} |",
@@ -203,9 +205,18 @@ def bench_section(g, live) -> list[str]:
                 f"| both (one 32-frame window) | **{g['window_ms_p50']:.1f}** | {g['window_ms_p90']:.1f} |", "",
                 f"10 s autoregressive rollout: {g['rollout_10s_wall_s']:.2f} s wall (paper: 203 ms per window, a 10 s clip "
                 "in ~4 s, on an RTX 4090).", ""]
+        rt = g.get("runtimes") or {}
+        if len(rt) > 1:
+            out += ["Both stages per window by runtime: " + ", ".join(
+                f"{k} {v['window_ms_p50']:.1f} ms p50" for k, v in rt.items()) + ".", ""]
+        ul = g.get("under_load")
+        if ul:
+            out += [f"With a busy core beside it (`{ul['busy']}`): {ul['window_ms_p50']:.1f} ms per window "
+                    f"({ul['window_slowdown']:.2f}x), retarget {ul['retarget_wall_s']:.2f} s "
+                    f"({ul['retarget_slowdown']:.2f}x).", ""]
         if "retarget_wall_s" in g:
             out += [f"Retargeting the first {g['retarget_seconds']:.0f} s of `{Path(g['retarget_clip']).name}` as "
-                    f"`t2f-retarget` does (auto mode, smoothing and paw pinning, {g['retarget_threads']} threads): "
+                    f"`t2f-retarget` does (auto mode, smoothing and paw pinning, {g.get('retarget_threads', g['threads'])} thread(s)): "
                     f"**{g['retarget_wall_s']:.2f} s** (bar: 4 s).", ""]
     if live:
         b = live["budget_ms_per_input_s"]

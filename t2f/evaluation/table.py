@@ -17,7 +17,8 @@ PAPER = {"gt_validation": (0.6838, 0.055), "ours_reconstruct": (0.9668, 0.059),
          "baseline_retarget": (14.734, 0.626), "ours_retarget": (8.185, 0.076)}
 LABELS = {"gt_validation": "GT validation", "ours_reconstruct": "Ours (reconstruct)",
           "baseline_retarget": "Baseline (retarget, motion matching)", "ours_retarget": "Ours (retarget)"}
-FID_RATIO_GOAL, SLIDING_RATIO_GOAL = 0.56, 1.4
+#: issue 17's goals (the paper's own ratios: FID 0.56, sliding 1.38)
+FID_RATIO_GOAL, SLIDING_RATIO_GOAL = 0.5, 1.4
 
 
 def human_clip_paths(folder: Path) -> list[Path]:
