@@ -18,6 +18,7 @@ import mujoco
 import numpy as np
 
 from capture.cliutil import has_display
+from sim.h264 import H264Writer
 from sim.model import DogModel, load_dog
 from t2f.convention import FPS
 
@@ -173,16 +174,17 @@ def _add_spheres(scene: mujoco.MjvScene, points: np.ndarray, radius: float = 0.0
 
 
 class Mp4Writer:
-    """Frames to an mp4 (OpenCV, mp4v), one at a time; ``close()`` (also on errors and Ctrl-C
-    through the context manager) finalises the file so a partial run stays playable."""
+    """Frames to an H.264 mp4 (sim.h264: libx264 through PyAV, fragmented), one at a time, so
+    browsers and editors play it and a run killed half way leaves a playable file; ``close()``
+    (also on errors and Ctrl-C through the context manager) finishes it."""
 
     def __init__(self, path: str | os.PathLike, fps: float, width: int, height: int):
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._w = cv2.VideoWriter(str(self.path), cv2.VideoWriter_fourcc(*"mp4v"), float(fps),
-                                  (int(width), int(height)))
-        if not self._w.isOpened():
-            raise OSError(f"cannot write video {self.path} (OpenCV mp4v writer did not open)")
+        self.size = (int(width), int(height))
+        try:
+            self._w: H264Writer | None = H264Writer(self.path, fps)
+        except ValueError as e:
+            raise OSError(f"cannot write video {self.path}: {e}") from None
         self.frames = 0
 
     def write(self, rgb: np.ndarray) -> None:
@@ -191,7 +193,7 @@ class Mp4Writer:
 
     def close(self) -> None:
         if self._w is not None:
-            self._w.release()
+            self._w.close()
             self._w = None
 
     def __enter__(self) -> "Mp4Writer":

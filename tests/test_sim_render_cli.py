@@ -95,8 +95,11 @@ def test_cli_report_plot_and_video(tmp_path, capsys):
         assert k in r
     assert r["frames"] == 60 and r["reference"]["residual_force_bw"]["n"] > 10
     assert png.stat().st_size > 10_000
+    import av                               # H.264, which browsers play (sim.h264)
+    with av.open(str(mp4)) as c:
+        assert c.streams.video[0].codec_context.name == "h264"
+        assert sum(1 for _ in c.decode(video=0)) == 60
     cap = cv2.VideoCapture(str(mp4))
-    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 60
     ok, frame = cap.read()
     assert ok and frame.shape == (120, 160, 3)
 

@@ -302,7 +302,7 @@ def _main(argv: list[str] | None, stopper: "_Stopper") -> int:
         bar.close()
         source.close()
     s = st.summary()
-    if st.person_frames == 0:
+    if st.person_frames == 0 and stopper.exit_code is None:       # not a run stopped before anyone came
         print("t2f-live: no person in view in the whole input; the dog stood idle", file=sys.stderr)
     print(f"{s['frames']} frames ({s['seconds']:.1f} s) in {time.perf_counter() - t0:.1f} s: realtime factor "
           f"{s['realtime_factor'] or 0:.2f}, latency p50 {s['latency_s_p50'] or 0:.2f} s, pose {s['pose_ms_p50'] or 0:.0f} ms, "
