@@ -5,11 +5,12 @@ whole dog: a begging dog whose hind paws hover 10 cm up, or a jump whose root ke
 after the last paw has left the floor, needs a force no paw can give.  The physics report
 (t2f-sim) shows it as residual root force, and the floating check as frames with no paw down.
 
-This pass, on the finished motion (after smoothing, before paw pinning), looks at each stretch
-in which no paw is within FLIGHT_M of the floor:
+This pass, on the finished motion (after smoothing, before and after paw pinning), looks at
+each stretch in which no paw is within FLIGHT_M of the floor:
 
 * **ballistic** when it is no longer than a body thrown up by its rise can stay up
-  (2 sqrt(2 H / g) + SLACK_S), or when it is a jump (rise >= JUMP_RISE_M, <= MAX_FLIGHT_S): the centre of mass then follows that throw exactly, a parabola at
+  (2 sqrt(2 H / g) + SLACK_S), or when it is a jump (rise >= JUMP_RISE_M, <= MAX_FLIGHT_S):
+  the centre of mass then follows that throw exactly, a parabola at
   g = 9.81 m/s² from the last frame with a paw down to the first one after, at constant
   horizontal velocity, so the flight asks for no force at all;
 * **hovering** otherwise: the whole dog is lowered until its lowest paw rests on the floor
@@ -30,7 +31,8 @@ from t2f.dogmotion import DogMotion
 from t2f.skeleton import DOG
 
 G_M_S2 = 9.81
-#: a paw End Site within this height of the floor supports the dog (t2f.evaluation.floating)
+#: a paw End Site within this height of the floor supports the dog (also the floating check's,
+#: t2f.evaluation.floating)
 FLIGHT_M = 0.03
 #: each paw End Site's height when it stands on the floor (front left, front right, hind
 #: left, hind right): the median over MANN's stance frames, the figure the simulator's
@@ -62,7 +64,8 @@ class Flight:
     ballistic: bool
 
 
-def _runs(off: np.ndarray) -> list[tuple[int, int]]:
+def runs(off: np.ndarray) -> list[tuple[int, int]]:
+    """[start, stop) of the runs of True in a (F,) bool array."""
     edges = np.flatnonzero(np.diff(np.concatenate([[0], off.astype(np.int8), [0]])))
     return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
 
@@ -72,7 +75,7 @@ def flights(positions: np.ndarray, fps: float) -> list[Flight]:
     low = positions[:, list(DOG.paws), 2].min(axis=1)
     root = positions[:, DOG.root, 2]
     out = []
-    for a, b in _runs(low > FLIGHT_M):
+    for a, b in runs(low > FLIGHT_M):
         take_off = root[max(a - 1, 0)]
         rise = float(root[a:b].max() - take_off)
         allowed = 2.0 * np.sqrt(2.0 * max(rise, 0.0) / G_M_S2) + SLACK_S
@@ -127,9 +130,10 @@ def ground(motion: DogMotion, lift: bool = True) -> DogMotion:
         drop = _fade(drop, FADE_FRAMES)
         pos[..., 2] -= drop[:, None]
     # 2. ballistic flights: the root on its throw, the body carried with it
+    # (flights do not overlap and a throw moves only its own frames, never another one's ends)
+    com = centre_of_mass(pos)
     for f in fl:
         if f.ballistic:
-            com = centre_of_mass(pos)
             shift = _parabola(com, f.start, f.stop, fps) - com[f.start:f.stop]
             pos[f.start:f.stop] += shift[:, None, :]
     # 3. nothing below the floor: a body lowered or thrown lower than its paws allow is lifted

@@ -28,8 +28,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 from capture.cliutil import doc_parser, fail, write_json
 from t2f.cli.args import add_generator_args
 from t2f.convention import FPS
@@ -103,9 +101,8 @@ def cmd_table(a) -> int:
         from t2f.metrics import foot_sliding
         gt_row = row_of("gt_validation", scorer, {n: ds.motion(n) for n in train}, 0.0)
         vfs = {n: ds.motion(n) for n in val}
-        fr = np.array([m.n_frames for m in vfs.values()], float)
         gt_row["train_foot_sliding_m_s"] = gt_row["foot_sliding_m_s"]
-        gt_row["foot_sliding_m_s"] = float(np.sum(fr * [foot_sliding(m) for m in vfs.values()]) / fr.sum())
+        gt_row["foot_sliding_m_s"] = frame_weighted_sliding(vfs)
         gt_row["per_clip"] = {n: {"frames": m.n_frames, "foot_sliding_m_s": foot_sliding(m)} for n, m in vfs.items()}
         # a second GT reading: first vs second half of every validation clip (same behaviours)
         halves = [[m.slice(0, m.n_frames // 2) for m in vfs.values()],

@@ -10,17 +10,17 @@ from __future__ import annotations
 
 import numpy as np
 
+from t2f.ground import FLIGHT_M, G_M_S2, runs
 from t2f.skeleton import DOG
 
 #: a paw End Site within this height of the floor counts as supporting the dog
-FLOAT_THRESHOLD_M = 0.03
+FLOAT_THRESHOLD_M = FLIGHT_M
 #: the most the real MANN clips (flat ground) float: fraction of a clip, longest stretch (s)
 REAL_MAX_FRACTION = 0.033
 REAL_MAX_LONGEST_S = 1.1
 #: the issue's bar for generated clips: at most this share of frames off the floor outside a
 #: ballistic flight
 MAX_FRACTION = 0.05
-G_M_S2 = 9.81
 #: slack on a flight's ballistic duration (s): take-off and landing frames, a paw End Site
 #: leaving the 3 cm band a frame before the root starts to rise
 BALLISTIC_SLACK_S = 0.1
@@ -39,15 +39,9 @@ def floating(motion, threshold_m: float = FLOAT_THRESHOLD_M) -> dict:
     if f == 0:
         return {"fraction": 0.0, "longest_s": 0.0, "paws_median_height_m": [0.0] * len(DOG.paws)}
     off = np.min(paws, axis=1) > threshold_m                                 # (F,) no paw down
-    longest = max((b - a for a, b in _runs(off)), default=0)
+    longest = max((b - a for a, b in runs(off)), default=0)
     return {"fraction": float(off.mean()), "longest_s": float(longest / float(motion.fps)),
             "paws_median_height_m": [float(v) for v in np.median(paws, axis=0)]}
-
-
-def _runs(off: np.ndarray) -> list[tuple[int, int]]:
-    """[start, stop) of the runs of True."""
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], off.astype(np.int8), [0]])))
-    return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
 
 
 def airborne(motion, threshold_m: float = FLOAT_THRESHOLD_M) -> dict:
@@ -63,7 +57,7 @@ def airborne(motion, threshold_m: float = FLOAT_THRESHOLD_M) -> dict:
     fps = float(motion.fps)
     off = paws.min(axis=1) > threshold_m if len(paws) else np.zeros(0, bool)
     out, hover = [], 0
-    for a, b in _runs(off):
+    for a, b in runs(off):
         rise = float(root[a:b].max() - root[max(a - 1, 0)])
         allowed = 2 * np.sqrt(2 * max(rise, 0.0) / G_M_S2) + BALLISTIC_SLACK_S
         ok = (b - a) / fps <= allowed

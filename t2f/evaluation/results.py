@@ -145,21 +145,19 @@ def dog_section(d: Path) -> list[str]:
             gt, ours, base = r.get("gt_validation"), r.get("ours_retarget"), r.get("baseline_retarget")
             if not (gt and ours and base):
                 return None
+            raw = ours.get("raw_foot_sliding_m_s")
             return (ours["fid"] / base["fid"], ours["foot_sliding_m_s"] / gt["foot_sliding_m_s"],
                     ours.get("paw_accel_median_m_s2", float("nan")) / max(gt.get("paw_accel_median_m_s2", 1e-9), 1e-9),
-                    ours["fid"], base["fid"])
+                    ours["fid"], base["fid"], raw, None if raw is None else raw / gt["foot_sliding_m_s"])
         rh, rc = ratios(t_h), ratios(t_c)
         out += ["| Table 3 (gamma = 1) | human (tuning) | human_check (untuned) | goal |", "|---|---|---|---|"]
         if rh and rc:
             out += [f"| FID ours / baseline | {rh[3]:.2f} / {rh[4]:.2f} = **{rh[0]:.2f}** | {rc[3]:.2f} / {rc[4]:.2f} = **{rc[0]:.2f}** | <= 0.5 |",
                     f"| foot sliding ours / GT | {rh[1]:.2f}x | {rc[1]:.2f}x | <= 1.4x |",
                     f"| paw acceleration median ours / GT | {rh[2]:.2f}x | {rc[2]:.2f}x | <= 2x |"]
-            raw = [next((x.get("raw_foot_sliding_m_s") for x in t["rows"] if x["name"] == "ours_retarget"), None)
-                   for t in (t_h, t_c)]
-            gts = [next(x["foot_sliding_m_s"] for x in t["rows"] if x["name"] == "gt_validation") for t in (t_h, t_c)]
-            if all(r is not None for r in raw):
-                out.append(f"| raw network output's sliding (no smoothing, pinning or grounding) | {raw[0]:.3f} m/s "
-                           f"({raw[0] / gts[0]:.2f}x) | {raw[1]:.3f} m/s ({raw[1] / gts[1]:.2f}x) | - |")
+            if rh[5] is not None and rc[5] is not None:
+                out.append(f"| raw network output's sliding (no smoothing, pinning or grounding) | {rh[5]:.3f} m/s "
+                           f"({rh[6]:.2f}x) | {rc[5]:.3f} m/s ({rc[6]:.2f}x) | - |")
             out.append("")
     tr = {k: _load(d, f) for k, f in (("human", "transfer.json"), ("check", "transfer_check.json"))}
     if all(tr.values()):
