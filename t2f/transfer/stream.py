@@ -354,10 +354,10 @@ class TransferStream:
         self._update_path(feats, s + WINDOW)
         cur = ctx.positions[-1, DOG.root, :2]
         tgt = self.path[last]
-        tgt = capped_target(cur, tgt, float(root_heading(ctx.rotations[-1, DOG.root])), (WINDOW - 1) / FPS)
+        cur_h = float(root_heading(ctx.rotations[-1, DOG.root]))
+        tgt = capped_target(cur, tgt, cur_h, (WINDOW - 1) / FPS)
         presets = [self._preset(i) for i in range(s, s + WINDOW)]
         heading = float(feats.heading[last_o] + self.dheading)
-        cur_h = float(root_heading(ctx.rotations[-1, DOG.root]))
         turn = (heading - cur_h + np.pi) % (2 * np.pi) - np.pi
         cap = np.radians(MAX_TURN_PER_WINDOW_DEG)
         if abs(turn) > cap:
