@@ -10,7 +10,7 @@ export OMP_NUM_THREADS ?= 1
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: install test demo demo-data bench report sheets dogs clean
+.PHONY: install test demo demo-data bench bench-memory report sheets dogs clean
 
 install: $(STAMP)
 
@@ -42,6 +42,10 @@ bench: install
 	$(BIN)/t2f-bench --json $(OUT)/bench_generator.json
 	$(BIN)/python -m sim.live.bench --pose-runtime cv2 --json $(OUT)/bench_live.json
 	$(BIN)/python -m sim.live.bench --pose-runtime litert --json $(OUT)/bench_live_litert.json
+
+# peak memory of t2f-retarget and of t2f-live replaying a session, on 10-minute inputs
+bench-memory: install
+	$(BIN)/python tests/memory_bench.py --minutes 10 --json $(OUT)/bench_memory.json
 
 clean:
 	rm -rf $(VENV) $(OUT)

@@ -92,6 +92,13 @@ def run_capture(source: FrameSource, estimator: PoseEstimator | None = None, rec
                 est_info = original.get("estimator", {})
             recorder = SessionRecorder(record, info, k0, est_info).open()
         frame: Frame | None = first
+        ahead = source.read()
+        if ahead is None and first.capture is None and estimator is not None:
+            # a still (an image file, a one-frame video): the tracker accepts a person only
+            # after several consistent frames (capture.pose.gating), so it sees the picture that
+            # often; the last result is the frame's
+            for _ in range(_still_passes(estimator) - 1):
+                capture_frame(first, estimator, k0)
         n = 0
         while frame is not None and (max_frames is None or n < max_frames):
             result, ms = capture_frame(frame, estimator, resolve_intrinsics(frame, source, fov_deg))
@@ -99,11 +106,17 @@ def run_capture(source: FrameSource, estimator: PoseEstimator | None = None, rec
                 recorder.write(result)
             yield CaptureStep(frame, result, ms)
             n += 1
-            frame = source.read()
+            frame, ahead = ahead, (source.read() if ahead is not None else None)
     finally:
         if recorder is not None:
             recorder.close()
         source.close()
+
+
+def _still_passes(estimator: PoseEstimator) -> int:
+    """How many looks at one picture the estimator's presence gate needs to accept a person."""
+    gate = getattr(getattr(estimator, "gate", None), "config", None)
+    return int(getattr(gate, "frames_on", 3)) + 1
 
 
 def human_samples(source: FrameSource, estimator: PoseEstimator | None = None, record: str | Path | None = None,

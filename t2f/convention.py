@@ -43,20 +43,70 @@ def resample_times(n_frames: int, fps_in: float, fps_out: float = FPS) -> np.nda
     return np.arange(n_out) * (fps_in / fps_out)
 
 
+#: output frames blended at a time by the resamplers: a whole-clip blend makes four
+#: temporaries the size of the result (x[i0], x[i1] and both weighted)
+RESAMPLE_BLOCK_FRAMES = 1024
+
+
+def needs_resampling(fps_in: float, fps_out: float = FPS) -> bool:
+    """Whether a clip at fps_in must be resampled to play at fps_out (else it is used as is)."""
+    return abs(fps_in - fps_out) >= 1e-6
+
+
+def _blend(x: np.ndarray, first: int, n_frames: int, t: np.ndarray) -> np.ndarray:
+    """The clip x[first:first + n_frames] linearly interpolated at (fractional) frames t."""
+    i0 = np.clip(np.floor(t).astype(int), 0, n_frames - 1)
+    i1 = np.clip(i0 + 1, 0, n_frames - 1)
+    w = (t - i0).reshape((-1,) + (1,) * (x.ndim - 1))
+    return (1.0 - w) * x[first + i0] + w * x[first + i1]
+
+
 def resample_linear(x: np.ndarray, fps_in: float, fps_out: float = FPS) -> np.ndarray:
-    """Linear resampling along axis 0 (positions, heights, any float channels)."""
-    if abs(fps_in - fps_out) < 1e-6:
+    """Linear resampling along axis 0 (positions, heights, any float channels); a new array."""
+    if not needs_resampling(fps_in, fps_out):
         return x.copy()
     t = resample_times(x.shape[0], fps_in, fps_out)
-    i0 = np.clip(np.floor(t).astype(int), 0, x.shape[0] - 1)
-    i1 = np.clip(i0 + 1, 0, x.shape[0] - 1)
-    w = (t - i0).reshape((-1,) + (1,) * (x.ndim - 1))
-    return (1.0 - w) * x[i0] + w * x[i1]
+    out = np.empty((len(t),) + x.shape[1:], dtype=np.result_type(x.dtype, np.float64))
+    for a in range(0, len(t), RESAMPLE_BLOCK_FRAMES):
+        tb = t[a:a + RESAMPLE_BLOCK_FRAMES]
+        out[a:a + len(tb)] = _blend(x, 0, x.shape[0], tb)
+    return out
+
+
+def in_place_start(n_frames: int, fps_in: float, fps_out: float = FPS) -> int:
+    """The frames of room resample_linear_in_place needs before a clip of n_frames in its
+    buffer: the most that an output frame runs ahead of the first input frame it reads (0
+    when the clip is not resampled or is resampled to fewer frames).  A buffer of that many
+    frames plus the clip's then has room for the result too."""
+    t = resample_times(n_frames, fps_in, fps_out)
+    ahead = np.arange(len(t)) - np.clip(np.floor(t), 0, max(n_frames - 1, 0))
+    return int(max(ahead.max(initial=0), 0))
+
+
+def resample_linear_in_place(buf: np.ndarray, start: int, fps_in: float, fps_out: float = FPS) -> int:
+    """Resample the clip buf[start:] (float frames along axis 0) into buf[:n] and return n,
+    writing front to back so that a long clip needs no second array (at least
+    ``in_place_start`` frames before the clip, else frames would be overwritten unread).
+    Gives the values resample_linear gives."""
+    n_in = buf.shape[0] - start
+    if start < in_place_start(n_in, fps_in, fps_out):
+        raise ValueError(f"resampling in place needs the clip at frame {in_place_start(n_in, fps_in, fps_out)} "
+                         f"of its buffer or later; it is at {start}")
+    if not needs_resampling(fps_in, fps_out):               # as it is, moved to the front
+        for a in range(0, n_in if start else 0, RESAMPLE_BLOCK_FRAMES):
+            b = min(a + RESAMPLE_BLOCK_FRAMES, n_in)
+            buf[a:b] = buf[start + a:start + b]
+        return n_in
+    t = resample_times(n_in, fps_in, fps_out)
+    for a in range(0, len(t), RESAMPLE_BLOCK_FRAMES):
+        tb = t[a:a + RESAMPLE_BLOCK_FRAMES]
+        buf[a:a + len(tb)] = _blend(buf, start, n_in, tb)     # read whole before written
+    return len(t)
 
 
 def resample_rotations(r: np.ndarray, fps_in: float, fps_out: float = FPS) -> np.ndarray:
     """Slerp resampling of rotation matrices (F, ..., 3, 3) along axis 0."""
-    if abs(fps_in - fps_out) < 1e-6:
+    if not needs_resampling(fps_in, fps_out):
         return r.copy()
     t = resample_times(r.shape[0], fps_in, fps_out)
     i0 = np.clip(np.floor(t).astype(int), 0, r.shape[0] - 1)

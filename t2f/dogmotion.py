@@ -8,10 +8,11 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
-from t2f.bvh import Bvh, Joint, read_bvh, write_bvh
+from t2f.bvh import Bvh, Joint, format_row, hierarchy_lines, read_bvh, write_bvh
 from t2f.convention import CM, FPS, resample_linear, resample_rotations, yup_to_zup_points, \
     yup_to_zup_rot, zup_to_yup_points, zup_to_yup_rot
 from t2f.kinematics import fk_numpy, global_to_local_rot
@@ -40,6 +41,19 @@ class DogMotion:
     def slice(self, a: int, b: int) -> "DogMotion":
         c = None if self.contacts is None else self.contacts[a:b]
         return DogMotion(self.positions[a:b], self.rotations[a:b], self.fps, c)
+
+
+def concat_motions(parts: list[DogMotion]) -> DogMotion | None:
+    """The pieces of one motion, in order, as one (None when there are no frames); contacts
+    are kept when every piece has them."""
+    parts = [p for p in parts if p is not None and p.n_frames]
+    if not parts:
+        return None
+    if len(parts) == 1:
+        return parts[0]
+    con = None if any(p.contacts is None for p in parts) else np.concatenate([p.contacts for p in parts])
+    return DogMotion(np.concatenate([p.positions for p in parts]), np.concatenate([p.rotations for p in parts]),
+                     parts[0].fps, con)
 
 
 def root_heading(root_rot: np.ndarray) -> np.ndarray:
@@ -95,6 +109,61 @@ def dog_to_bvh(motion: DogMotion) -> Bvh:
 
 def save_dog_bvh(path: str | os.PathLike, motion: DogMotion) -> None:
     write_bvh(path, dog_to_bvh(motion))
+
+
+class DogBvhWriter:
+    """A dog BVH written as the motion comes, frame block by frame block, in constant memory.
+    The header's frame count is rewritten in place after every block (it is padded for that),
+    so the file on disk is a BVH of the frames so far at any moment: a run that is killed
+    still leaves one that opens.  The rows are those save_dog_bvh writes."""
+
+    #: the 'Frames:' line is padded to this width, so its count can grow in place
+    _FRAMES_WIDTH = 24
+
+    def __init__(self, path: str | os.PathLike, fps: float = FPS):
+        self.path = Path(path)
+        self.fps = fps
+        self.n_frames = 0
+        self._f = None
+        self._count_at = 0
+
+    def open(self) -> "DogBvhWriter":
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._f = open(self.path, "wb")
+        head = dog_to_bvh(DogMotion(np.zeros((0, DOG.n_joints, 3)), np.zeros((0, DOG.n_joints, 3, 3)), self.fps))
+        self._f.write(("\n".join(hierarchy_lines(head) + ["MOTION"]) + "\n").encode())
+        self._count_at = self._f.tell()
+        self._f.write((self._count_line() + f"\nFrame Time: {1.0 / self.fps:.8f}\n").encode())
+        self._f.flush()
+        return self
+
+    def _count_line(self) -> str:
+        return f"Frames: {self.n_frames}".ljust(self._FRAMES_WIDTH)
+
+    def write(self, motion: DogMotion) -> None:
+        """The next frames."""
+        if not motion.n_frames:
+            return
+        rows = dog_to_bvh(motion).motion
+        self._f.write("".join(format_row(r) + "\n" for r in rows).encode())
+        self.n_frames += motion.n_frames
+        self._f.flush()
+        end = self._f.tell()
+        self._f.seek(self._count_at)
+        self._f.write(self._count_line().encode())
+        self._f.seek(end)
+        self._f.flush()
+
+    def close(self) -> None:
+        if self._f is not None:
+            self._f.close()
+            self._f = None
+
+    def __enter__(self) -> "DogBvhWriter":
+        return self.open()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 def dog_fk(local_rot_zup: np.ndarray, root_pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

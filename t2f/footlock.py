@@ -6,7 +6,9 @@ the contact began (never below its stance height, t2f.ground.PAW_STANCE_M; a paw
 planted but has gone through the floor is brought up to it too), and the three leg
 joints above it are turned (cyclic coordinate descent, rigid rotations about each joint, so bone
 lengths stay exact) to reach it.  When the contact ends
-the correction fades out over RELEASE_FRAMES, so nothing pops.  Animators expect planted feet
+the correction fades out over RELEASE_FRAMES, so nothing pops, and the paw makes that catch-up
+through the air (SWING_LIFT_M): held back while the body moved on, it would otherwise skim the
+floor at a speed no planted paw has.  Animators expect planted feet
 that do not skate; the raw model output stays available (``--no-footlock``) and every report
 states which one it measured.
 """
@@ -23,6 +25,13 @@ RELEASE_P = 0.3            # ... and ends where it falls below this (hysteresis)
 MAX_HEIGHT_M = 0.04        # a paw higher than this is never pinned: a lifting paw releases
 MAX_PULL_M = 0.20          # a pin further than this from the paw is released (the body moved on)
 RELEASE_FRAMES = 6
+#: a released paw catches up with the body over RELEASE_FRAMES; where that is fast, it goes
+#: through the air as a stepping paw does, up to this far above its stance height at mid-fade:
+#: the median height of MANN paws moving over the floor at 1-2 m/s (their 25th percentile is
+#: 2 cm, at 0.5-1 m/s the median is 2.6 cm)
+SWING_LIFT_M = 0.041
+#: ... the full lift for a catch-up at 1 m/s over the fade (0.1 m), less for a slower one
+SWING_LIFT_FULL_M = 1.0 * RELEASE_FRAMES / 60.0
 CCD_ITERS = 4
 
 
@@ -112,6 +121,10 @@ class FootLocker:
                 w = self.fade[k] / (RELEASE_FRAMES + 1)
                 self.fade[k] -= 1
                 out[k] = p + w * self.last_offset[k]
+                # the paw catches up with the body: in the air, as a stepping paw, not along the floor
+                catch_up = float(np.linalg.norm(self.last_offset[k][:2]))
+                lift = SWING_LIFT_M * min(1.0, catch_up / SWING_LIFT_FULL_M) * np.sin(np.pi * w)
+                out[k][2] = max(out[k][2], PAW_STANCE_M[k] + lift)
             floor = PAW_STANCE_M[k] - SINK_M
             if out[k] is None and p[2] < floor:         # never left in the floor: the leg folds
                 out[k] = np.array([p[0], p[1], PAW_STANCE_M[k]])
@@ -127,12 +140,13 @@ class FootLocker:
         return pos[0], rot[0]
 
 
-def lock_feet(motion: DogMotion) -> DogMotion:
+def lock_feet(motion: DogMotion, locker: FootLocker | None = None) -> DogMotion:
     """The whole motion with planted paws pinned (needs predicted contacts).  Each leg is
-    solved for all its pinned frames at once (the legs do not share joints)."""
+    solved for all its pinned frames at once (the legs do not share joints).  ``locker``: the
+    state carried from the frames before (a motion given in pieces, t2f.transfer.post)."""
     if motion.contacts is None:
         return motion
-    fl = FootLocker()
+    fl = locker or FootLocker()
     pos, rot = motion.positions.copy(), motion.rotations.copy()
     plans = [fl.plan(motion.positions[i, DOG.paws], motion.contacts[i]) for i in range(motion.n_frames)]
     for k, (end, chain) in enumerate(zip(DOG.paws, CHAINS)):

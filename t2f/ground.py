@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from t2f.dogmotion import DogMotion
+from t2f.dogmotion import DogMotion, concat_motions
 from t2f.skeleton import DOG
 
 G_M_S2 = 9.81
@@ -115,10 +115,14 @@ def ground(motion: DogMotion, lift: bool = True) -> DogMotion:
     """The motion with each flight made ballistic and each hover put down (see the module);
     with ``lift``, a body whose paws end up through the floor is lifted out of it (the paw
     pinning, t2f.footlock, folds the legs instead where it can: run it in between)."""
+    if motion.n_frames < 3:
+        return motion
+    return _ground(motion, lift)
+
+
+def _ground(motion: DogMotion, lift: bool) -> DogMotion:
     pos = motion.positions.copy()
     fps, n = float(motion.fps), motion.n_frames
-    if n < 3:
-        return motion
     fl = flights(pos, fps)
     # 1. hovering: lower the body to rest its lowest paw at LAND_M, faded over FADE_FRAMES
     drop = np.zeros(n)
@@ -153,3 +157,55 @@ def _fade(drop: np.ndarray, frames: int) -> np.ndarray:
         out[k:] = np.maximum(out[k:], wk * drop[:-k])
         out[:-k] = np.maximum(out[:-k], wk * drop[k:])
     return out
+
+
+#: a stream is cut where the dog has a paw down for this many frames on each side: no flight
+#: and no lowering's fade reaches across, so the pieces are grounded as the whole clip would be
+QUIET_FRAMES = FADE_FRAMES + 1
+#: ... or, with no such place (a dog off the floor this long: hovering), here anyway
+MAX_HELD_S = 30.0
+
+
+class GroundStream:
+    """ground() over a motion that arrives in pieces, in constant memory.  Frames are held
+    until a quiet cut (QUIET_FRAMES paw-down frames on each side), then grounded up to it,
+    which gives what ground() gives on the whole clip: a flight is judged on its own ends."""
+
+    def __init__(self, lift: bool = True):
+        self.lift = lift
+        self._held: list[DogMotion] = []
+        self._n_held = 0
+        self.n_in = 0
+
+    def push(self, m: DogMotion) -> DogMotion | None:
+        self._held.append(m)
+        self._n_held += m.n_frames
+        self.n_in += m.n_frames
+        if self._n_held < 2 * QUIET_FRAMES:
+            return None
+        cur = concat_motions(self._held)
+        down = cur.positions[:, list(DOG.paws), 2].min(axis=1) <= FLIGHT_M
+        # cut e is quiet when frames [e - Q, e + Q) all have a paw down
+        q = QUIET_FRAMES
+        ok = np.convolve(down.astype(np.int32), np.ones(2 * q, dtype=np.int32), "valid") == 2 * q
+        cuts = np.flatnonzero(ok) + q                     # ok[i]: frames [i, i + 2q) down
+        cuts = cuts[cuts >= q]
+        if len(cuts):
+            e = int(cuts[-1])
+        elif cur.n_frames >= MAX_HELD_S * cur.fps:
+            e = cur.n_frames - q
+        else:
+            self._held = [cur]
+            return None
+        rest = cur.slice(e, cur.n_frames)
+        self._held, self._n_held = ([rest] if rest.n_frames else []), rest.n_frames
+        return _ground(cur.slice(0, e), self.lift)
+
+    def flush(self) -> DogMotion | None:
+        if not self._held:
+            return None
+        cur = concat_motions(self._held)
+        self._held, self._n_held = [], 0
+        # a whole clip shorter than 3 frames is left as it is (ground())
+        return cur if self.n_in < 3 else _ground(cur, self.lift)
+

@@ -17,8 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from t2f.bvh import Bvh, read_bvh
-from t2f.convention import CMU_CGSPEED_UNIT, FPS, Y_UP_TO_Z_UP, resample_linear, yup_to_zup_points
+from t2f.bvh import Bvh, BvhStream, open_bvh
+from t2f.convention import (CMU_CGSPEED_UNIT, FPS, Y_UP_TO_Z_UP, in_place_start, resample_linear,
+                             resample_linear_in_place, yup_to_zup_points)
 from t2f.kinematics import fk_numpy
 from t2f.rigs import RoleMap, resolve_roles, smpl_names
 from t2f.skeleton import H, HEAD_TO_CROWN_M, HUMAN_JOINTS, HUMAN_UNITS
@@ -66,15 +67,14 @@ def _bvh_roles(bvh: Bvh) -> RoleMap:
     return resolve_roles(bvh.names, "skeleton", ends)
 
 
-def _drop_tpose(rot: np.ndarray, trans: np.ndarray, pos: np.ndarray, unit: float):
+def _starts_with_tpose(n_frames: int, first_step: float, unit: float) -> bool:
     """Some CMU clips start with a T-pose frame: drop frame 0 when it differs from frame 1 by
-    more than 20 cm at some joint (no real motion moves that far in one frame)."""
-    if pos.shape[0] > 2 and np.linalg.norm(pos[0] - pos[1], axis=-1).max() > 0.2 * (1 / unit):
-        return rot[1:], trans[1:], pos[1:]
-    return rot, trans, pos
+    more than 20 cm at some joint (``first_step``, file units: no real motion moves that far
+    in one frame)."""
+    return n_frames > 2 and first_step > 0.2 * (1 / unit)
 
 
-def _toe_tip(bvh: Bvh, j: int) -> int:
+def _toe_tip(bvh: Bvh | BvhStream, j: int) -> int:
     """The toe's tip: its End Site where it has one, or the end of a one-child chain below it
     (Mixamo: LeftToeBase -> LeftToe_End -> End Site); else the toe joint itself."""
     parents = bvh.parents
@@ -85,48 +85,97 @@ def _toe_tip(bvh: Bvh, j: int) -> int:
     return j
 
 
-def human_from_bvh(bvh: Bvh, source: str = "") -> HumanMotion:
+#: frames of forward kinematics at a time: FK holds local and global (F, J, 3, 3) rotations,
+#: 3.7 GB for 1 h of a 60-joint rig at 120 fps; only the joints kept by role outlive a block
+FK_BLOCK_FRAMES = 1000
+
+
+def load_bvh(path: str | os.PathLike, block_frames: int = FK_BLOCK_FRAMES) -> HumanMotion:
+    """A BVH file onto the canonical skeleton (human_from_bvh), its rows read and its FK run
+    ``block_frames`` at a time, so that loading needs little more memory than the result."""
+    with open_bvh(path) as stream:
+        return human_from_bvh(stream, str(path), block_frames)
+
+
+def human_from_bvh(bvh: Bvh | BvhStream, source: str = "", block_frames: int = FK_BLOCK_FRAMES) -> HumanMotion:
     """Any humanoid BVH (t2f.rigs) onto the canonical skeleton: its joints by role, its up axis
-    and, for a family without a known unit, its unit measured from the skeleton."""
+    and, for a family without a known unit, its unit measured from the skeleton.  FK runs
+    ``block_frames`` at a time; the result does not depend on it."""
     if bvh.n_frames == 0:
+        for _ in bvh.blocks(block_frames):      # a stream's last checks (rows past 'Frames: 0')
+            pass
         raise ValueError(f"{source or 'BVH'}: no motion ('Frames: 0'); a clip needs at least 2 frames")
     roles = _bvh_roles(bvh)
     conv = roles.family.name
-    rot, trans = bvh.local_transforms()
-    g_rot, g_pos = fk_numpy(rot, trans, bvh.parents)
     # the toe tip (End Site) where the file has one, else the toe joint
     src = {r: (_toe_tip(bvh, i) if r.endswith("_toe") else i) for r, i in roles.index.items()}
-    up = detect_up(g_pos[:, src["head"]], g_pos[:, [src["l_ankle"], src["r_ankle"]]], source)
+    # One buffer holds the clip and then its 60 fps result: the clip sits at its end and is
+    # resampled into its front (a long clip has no room for both).
+    start = in_place_start(bvh.n_frames, bvh.fps)
+    buf = np.zeros((start + bvh.n_frames, len(HUMAN_JOINTS), 3))
+    pos = buf[start:]                                      # (F, 19, 3) file units and axes
+    head_rot, first_step = _track_roles(bvh, src, pos, block_frames)
+    up = detect_up(pos[:, H["head"]], pos[:, [H["l_ankle"], H["r_ankle"]]], source)
     to_zup = _TO_ZUP[up]
-    unit = choose_unit(to_zup(g_pos[:, [src[r] for r in _HEIGHT_ROLES]]), HUMAN_UNITS.get(conv),
+    unit = choose_unit(to_zup(pos[:, [H[r] for r in _HEIGHT_ROLES]]), HUMAN_UNITS.get(conv),
                        roles.family.title, source)
-    rot, trans, g_pos = _drop_tpose(rot, trans, g_pos, unit)
-    g_rot = g_rot[-g_pos.shape[0]:]
-    head = src["head"]
+    if _starts_with_tpose(bvh.n_frames, first_step, unit):
+        start, pos, head_rot = start + 1, pos[1:], head_rot[1:]
     # The nose: the head joint plus the head's own "forward" axis.  Conventions disagree on
     # the rest orientation of head bones, so that axis is measured from the data: over the
     # first frames, the body's facing (from hips and shoulders) expressed in the head frame.
-    fwd_local = _head_forward_local(g_pos, g_rot[:, head], src, _UP_VECTOR[up])
-    nose = g_pos[:, head] + (g_rot[:, head] @ fwd_local) * (NOSE_FORWARD_M / unit)
-    pos = np.empty((g_pos.shape[0], len(HUMAN_JOINTS), 3))
-    for i, n in enumerate(HUMAN_JOINTS):
-        if n == "nose":
-            pos[:, i] = nose
-        elif n in src:
-            pos[:, i] = g_pos[:, src[n]]
-    pos = to_zup(pos) * unit
-    pos = _derive(pos, roles.missing)
-    pos = resample_linear(pos, bvh.fps)
-    pos, shift = ground(pos)
-    return HumanMotion(pos, FPS, source, conv, shift)
+    fwd_local = _head_forward_local(pos, head_rot, _UP_VECTOR[up])
+    pos[:, H["nose"]] = pos[:, H["head"]] + (head_rot @ fwd_local) * (NOSE_FORWARD_M / unit)
+    del head_rot
+    for a in range(0, pos.shape[0], block_frames):         # metres, Z up, in place
+        pos[a:a + block_frames] = to_zup(pos[a:a + block_frames]) * unit
+    _derive(pos, roles.missing)
+    del pos
+    n_out = resample_linear_in_place(buf, start, bvh.fps)
+    if n_out < buf.shape[0]:
+        # give back the frames past the result (most of them for a clip above 60 fps); numpy
+        # refuses while a view of buf is alive, and then the result is copied instead
+        try:
+            buf.resize((n_out,) + buf.shape[1:])
+        except ValueError:
+            buf = buf[:n_out].copy()
+    shift = ground(buf)
+    return HumanMotion(buf, FPS, source, conv, shift)
 
 
-def _head_forward_local(g_pos, head_rot, src: dict[str, int], up: np.ndarray) -> np.ndarray:
-    """Head-local unit vector pointing where the body faces, from the first 30 frames (file
-    axes: facing = (left - right) x up)."""
-    n = min(30, g_pos.shape[0])
-    lr = (g_pos[:n, src["l_hip"]] - g_pos[:n, src["r_hip"]]
-          + g_pos[:n, src["l_shoulder"]] - g_pos[:n, src["r_shoulder"]])
+def _track_roles(bvh: Bvh | BvhStream, src: dict[str, int], pos: np.ndarray, block_frames: int
+                 ) -> tuple[np.ndarray, float]:
+    """FK over the clip, a block at a time, keeping only what the canonical skeleton needs:
+    the role joints' positions, written into ``pos`` (F, 19, 3) in canonical order (file units
+    and axes; the nose and the roles the rig lacks are left as they are), and returned: the
+    head's global rotation (F, 3, 3) for the nose, and the largest joint move from frame 0 to
+    frame 1 (file units) for the T-pose check."""
+    head_rot = np.empty((bvh.n_frames, 3, 3))
+    chain, chain_parents = bvh.chains_to(src.values())     # FK of the joints the roles hang on
+    at = {j: k for k, j in enumerate(chain)}
+    slots, cols = [H[r] for r in src], [at[j] for j in src.values()]
+    first_rows: list[np.ndarray] = []                        # the motion rows of frames 0 and 1
+    done = 0
+    for block in bvh.blocks(block_frames):
+        g_rot, g_pos = fk_numpy(*block.local_transforms(chain), chain_parents)   # (B, K, 3, 3), (B, K, 3)
+        b = g_pos.shape[0]
+        pos[done:done + b, slots] = g_pos[:, cols]
+        head_rot[done:done + b] = g_rot[:, at[src["head"]]]
+        first_rows += list(block.motion[:2 - len(first_rows)].copy())
+        done += b
+    first_step = 0.0
+    if len(first_rows) == 2:                                 # every joint, for the T-pose check
+        g_pos = fk_numpy(*Bvh(bvh.joints, bvh.frame_time, np.stack(first_rows)).local_transforms(), bvh.parents)[1]
+        first_step = float(np.linalg.norm(g_pos[0] - g_pos[1], axis=-1).max())
+    return head_rot, first_step
+
+
+def _head_forward_local(pos: np.ndarray, head_rot: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """Head-local unit vector pointing where the body faces, from the first 30 frames of
+    (T, 19, 3) positions and (T, 3, 3) head rotations (file axes: facing = (left - right) x up)."""
+    n = min(30, pos.shape[0])
+    lr = (pos[:n, H["l_hip"]] - pos[:n, H["r_hip"]]
+          + pos[:n, H["l_shoulder"]] - pos[:n, H["r_shoulder"]])
     face = np.cross(lr, up)
     face /= np.maximum(np.linalg.norm(face, axis=-1, keepdims=True), 1e-9)
     local = np.einsum("tji,tj->ti", head_rot[:n], face)       # R^T face
@@ -218,17 +267,16 @@ TOE_CLEARANCE_M = 0.03
 FLOOR_BAND_M = (0.0, 0.05)
 
 
-def ground(pos: np.ndarray) -> tuple[np.ndarray, float]:
-    """Shift (T, 19, 3) positions so the floor is at z = 0 when it is clearly elsewhere.
-    Returns the positions and the vertical shift applied (metres)."""
+def ground(pos: np.ndarray) -> float:
+    """Shift (T, 19, 3) positions, in place (a long clip has no room for a copy), so the floor
+    is at z = 0 when it is clearly elsewhere.  Returns the vertical shift applied (metres)."""
     toe = np.minimum(pos[:, H["l_toe"], 2], pos[:, H["r_toe"], 2])
     low = float(np.percentile(toe, 5))
     if FLOOR_BAND_M[0] <= low <= FLOOR_BAND_M[1]:
-        return pos, 0.0
+        return 0.0
     shift = TOE_CLEARANCE_M - low
-    out = pos.copy()
-    out[..., 2] += shift
-    return out, shift
+    pos[..., 2] += shift
+    return shift
 
 
 #: the keys of a SAMP-layout npz (``up``, 'z' or 'y', is optional: measured)
@@ -335,7 +383,7 @@ def human_from_positions(p: np.ndarray, names: list[str] | None, fps: float, sou
     pos = _derive(pos, roles.missing)
     pos[:, H["nose"]] = pos[:, H["head"]] + NOSE_FORWARD_M * _facing(pos)
     pos = resample_linear(pos, fps)
-    pos, shift = ground(pos)
+    shift = ground(pos)
     return HumanMotion(pos, FPS, source, roles.family.name, shift)
 
 
@@ -397,7 +445,8 @@ def check_human(h: HumanMotion, path: str | os.PathLike) -> HumanMotion:
     STATURE_LIMITS_M (the wrong unit); warn outside STATURE_TYPICAL_M."""
     if h.n_frames < 2:
         raise ValueError(f"{path}: clip too short ({h.n_frames} frames; needs at least 2)")
-    if not np.all(np.isfinite(h.positions)):
+    # min and max are NaN or infinite when any value is: no (T, 19, 3) mask of a long clip
+    if not (np.isfinite(h.positions.min()) and np.isfinite(h.positions.max())):
         bad = int((~np.isfinite(h.positions)).any(axis=(1, 2)).sum())
         raise ValueError(f"{path}: {bad} of {h.n_frames} frames hold NaN or infinite joint positions")
     height = h.stature_m()
@@ -415,7 +464,7 @@ def check_human(h: HumanMotion, path: str | os.PathLike) -> HumanMotion:
 
 
 #: what load_human reads, by file suffix
-READERS = {".bvh": lambda p: human_from_bvh(read_bvh(p), str(p)), ".npz": load_npz, ".npy": load_npy}
+READERS = {".bvh": load_bvh, ".npz": load_npz, ".npy": load_npy}
 
 
 def load_human(path: str | os.PathLike) -> HumanMotion:

@@ -18,13 +18,36 @@ def foot_sliding(motion: DogMotion) -> float:
     where the paw is in contact, contact meaning paw height below SLIDING_CONTACT_M in both
     frames of the difference.  Height only, no speed criterion, so sliding cannot hide behind
     the definition.  The same function scores ground truth, our output and baselines."""
-    paws = motion.positions[:, list(DOG.paws)]                          # (F, 4, 3)
-    if paws.shape[0] < 2:
-        return 0.0
-    v = np.linalg.norm(np.diff(paws[..., :2], axis=0), axis=-1) * motion.fps
-    h = np.minimum(paws[1:, :, 2], paws[:-1, :, 2])
-    c = h < SLIDING_CONTACT_M
-    return float(v[c].mean()) if c.any() else 0.0
+    meter = SlidingMeter(motion.fps)
+    meter.push(motion.positions[:, list(DOG.paws)])
+    return meter.value
+
+
+class SlidingMeter:
+    """foot_sliding over paws that arrive in pieces (a stream): the sums, and the last frame."""
+
+    def __init__(self, fps: float = 60.0):
+        self.fps = fps
+        self.total_m_s = 0.0
+        self.count = 0
+        self._last: np.ndarray | None = None
+
+    def push(self, paws: np.ndarray) -> None:
+        """paws (F, 4, 3): the paw End Sites' positions, the frames after those pushed before."""
+        if not len(paws):
+            return
+        seq = paws if self._last is None else np.concatenate([self._last[None], paws])
+        self._last = paws[-1].copy()
+        if seq.shape[0] < 2:
+            return
+        v = np.linalg.norm(np.diff(seq[..., :2], axis=0), axis=-1) * self.fps
+        c = np.minimum(seq[1:, :, 2], seq[:-1, :, 2]) < SLIDING_CONTACT_M
+        self.total_m_s += float(v[c].sum())
+        self.count += int(c.sum())
+
+    @property
+    def value(self) -> float:
+        return self.total_m_s / self.count if self.count else 0.0
 
 
 def heading_error_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:

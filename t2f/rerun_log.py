@@ -133,9 +133,13 @@ def send_dog(rec: rr.RecordingStream, positions: np.ndarray, t0_s: float, modes:
              fps: float = FPS) -> None:
     """Dog frames (F, 27, 3) metres on the MANN skeleton from t0_s, and their modes."""
     send_skeleton(rec, DOG_PATH, positions, DOG_BONES, t0_s, fps, DOG_COLOR)
-    if modes is not None:
-        modes = list(modes)[:len(positions)]       # a stream's list may run past its trimmed motion
-    if modes:
+    if modes is not None:       # a stream's list may run past its trimmed motion
+        send_modes(rec, list(modes)[:len(positions)], t0_s, fps)
+
+
+def send_modes(rec: rr.RecordingStream, modes: Sequence[str], t0_s: float = 0.0, fps: float = FPS) -> None:
+    """The mode of each dog frame from t0_s."""
+    if len(modes):
         rec.send_columns(MODE, indexes=_times(t0_s, len(modes), fps),
                          columns=rr.TextDocument.columns(text=[str(m) for m in modes]))
 

@@ -56,27 +56,53 @@ def blend_frames(old: DogMotion, new: DogMotion) -> DogMotion:
 
 
 class Rollout:
-    """Holds the motion so far and extends it one window at a time."""
+    """Holds the motion so far and extends it one window at a time.  A stream that has taken
+    the frames it needs (``frames``) lets them go (``forget``), so an hour costs no more memory
+    than a minute."""
 
     def __init__(self, gen: Generator, start: DogMotion, seed: int = 0):
         if start.n_frames < CONTEXT:
             raise ValueError(f"start pose needs {CONTEXT} frames")
         self.gen, self.seed = gen, seed
         s = start.slice(start.n_frames - CONTEXT, start.n_frames)
-        self.pos = [s.positions]
-        self.rot = [s.rotations]
-        self.con = [s.contacts if s.contacts is not None else np.ones((CONTEXT, 4))]
+        # the motion as pieces (one per window), each its own copy: the blend of the overlap
+        # rewrites the last CONTEXT frames in place
+        self.pos = [s.positions.copy()]
+        self.rot = [s.rotations.copy()]
+        self.con = [s.contacts.copy() if s.contacts is not None else np.ones((CONTEXT, 4))]
         self.k = 0
+        self._n = CONTEXT
+        self._base = 0                    # frames forgotten (before self.pos[0])
 
     @property
     def n_frames(self) -> int:
-        return sum(p.shape[0] for p in self.pos)
+        return self._n
 
     def context(self) -> DogMotion:
-        p = np.concatenate(self.pos[-2:])[-CONTEXT:]
-        r = np.concatenate(self.rot[-2:])[-CONTEXT:]
-        c = np.concatenate(self.con[-2:])[-CONTEXT:]
+        return self.frames(self._n - CONTEXT, self._n)
+
+    def frames(self, a: int, b: int) -> DogMotion:
+        """Frames [a, b) of the motion so far (not forgotten ones)."""
+        if not self._base <= a <= b <= self._n:
+            raise IndexError(f"frames {a}..{b} are not held (held: {self._base}..{self._n})")
+        out, f = [], self._base
+        for p, r, c in zip(self.pos, self.rot, self.con):
+            lo, hi = max(a - f, 0), min(b - f, p.shape[0])
+            if lo < hi:
+                out.append((p[lo:hi], r[lo:hi], c[lo:hi]))
+            f += p.shape[0]
+        if len(out) == 1:
+            p, r, c = (x.copy() for x in out[0])
+        else:
+            p, r, c = (np.concatenate([o[i] for o in out]) for i in range(3))
         return DogMotion(p, r, FPS, c)
+
+    def forget(self, before: int) -> None:
+        """Let go of the pieces wholly before frame ``before`` (the last two always stay: they
+        hold the context)."""
+        while len(self.pos) > 2 and self._base + self.pos[0].shape[0] <= before:
+            self._base += self.pos[0].shape[0]
+            del self.pos[0], self.rot[0], self.con[0]
 
     def step(self, req: WindowRequest, keep: int = WINDOW - CONTEXT) -> DogMotion:
         """Generate the next window; returns its new frames (after blending the overlap): all 30,
@@ -91,20 +117,27 @@ class Rollout:
         # replace the last 2 frames by the blend, then append the new ones
         self._replace_tail(b)
         new = out.slice(CONTEXT, CONTEXT + keep)
-        self.pos.append(new.positions)
-        self.rot.append(new.rotations)
-        self.con.append(new.contacts)
+        self.pos.append(new.positions.copy())
+        self.rot.append(new.rotations.copy())
+        self.con.append(new.contacts.copy())
+        self._n += keep
         return new
 
     def _replace_tail(self, b: DogMotion) -> None:
-        p, r, c = (np.concatenate(x[-2:]) for x in (self.pos, self.rot, self.con))
-        p[-CONTEXT:], r[-CONTEXT:], c[-CONTEXT:] = b.positions, b.rotations, b.contacts
-        del self.pos[-2:], self.rot[-2:], self.con[-2:]
-        self.pos.append(p)
-        self.rot.append(r)
-        self.con.append(c)
+        """The last CONTEXT frames := b, in place (they may span pieces)."""
+        todo = CONTEXT
+        for i in range(len(self.pos) - 1, -1, -1):
+            k = min(todo, self.pos[i].shape[0])
+            self.pos[i][-k:] = b.positions[todo - k:todo]
+            self.rot[i][-k:] = b.rotations[todo - k:todo]
+            self.con[i][-k:] = b.contacts[todo - k:todo]
+            todo -= k
+            if not todo:
+                break
 
     def motion(self) -> DogMotion:
+        if self._base:
+            raise RuntimeError(f"the first {self._base} frames were let go (Rollout.forget)")
         return DogMotion(np.concatenate(self.pos), np.concatenate(self.rot), FPS, np.concatenate(self.con))
 
 

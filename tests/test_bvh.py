@@ -4,7 +4,8 @@ import pytest
 import torch
 
 from conftest import FIXTURES
-from t2f.bvh import BvhError, read_bvh, write_bvh
+import t2f.bvh
+from t2f.bvh import BvhError, open_bvh, read_bvh, write_bvh
 from t2f.kinematics import fk_numpy, fk_torch
 from t2f.rotations import euler_to_matrix, matrix_to_6d, matrix_to_euler, sixd_to_matrix
 
@@ -121,3 +122,60 @@ def test_not_a_bvh(tmp_path):
         read_bvh(_corrupt(tmp_path, "hello world\n"))
     with pytest.raises(FileNotFoundError):
         read_bvh(tmp_path / "missing.bvh")
+
+
+# ------------------------------------------------------------------ rows read in blocks
+@pytest.mark.parametrize("block", [1, 7, 299])
+def test_rows_read_in_blocks_are_the_rows(monkeypatch, block):
+    ref = read_bvh(CMU_FIX)
+    monkeypatch.setattr(t2f.bvh, "READ_BLOCK_FRAMES", block)
+    assert np.array_equal(read_bvh(CMU_FIX).motion, ref.motion)
+    with open_bvh(CMU_FIX) as s:
+        assert (s.n_frames, s.names, s.frame_time) == (ref.n_frames, ref.names, ref.frame_time)
+        parts = [b.motion for b in s.blocks(block)]
+        with pytest.raises(ValueError, match="can be read once"):
+            next(s.blocks(block))
+    assert max(len(p) for p in parts) == block and np.array_equal(np.concatenate(parts), ref.motion)
+
+
+def _motion_edit(tmp_path, frames=None, rows=()):
+    """The dog fixture with its 'Frames:' and some rows (frame -> text) replaced."""
+    lines = DOG_FIX.read_text().splitlines()
+    m = lines.index("MOTION")
+    if frames is not None:
+        lines[m + 1] = f"Frames: {frames}"
+    for i, text in dict(rows).items():
+        lines[m + 3 + i] = text
+    return _corrupt(tmp_path, "\n".join(lines) + "\n"), m + 4          # path, line of frame 0
+
+
+@pytest.mark.parametrize("block", [7, 1000])
+def test_errors_found_in_a_later_block_are_those_of_a_whole_read(tmp_path, monkeypatch, capfd, block):
+    """Whatever the block a bad row falls in: its line; a truncated file is reported as
+    truncated even past a bad row; every row is checked before a NaN is; extra rows warn."""
+    monkeypatch.setattr(t2f.bvh, "READ_BLOCK_FRAMES", block)
+    path, row0 = _motion_edit(tmp_path, rows={250: "1 2 3"})
+    with pytest.raises(BvhError, match=rf"bad\.bvh:{row0 + 250}: frame 250 has 3 values, the hierarchy needs 66"):
+        read_bvh(path)
+    path, row0 = _motion_edit(tmp_path, frames=301, rows={20: "x"})
+    with pytest.raises(BvhError, match=rf"bad\.bvh:{row0 + 299}: truncated MOTION block: header says 301 frames, "
+                                       r"found 300"):
+        read_bvh(path)
+    path, row0 = _motion_edit(tmp_path, rows={10: " ".join(["nan"] * 66), 200: "x " * 66})
+    with pytest.raises(BvhError, match=rf"bad\.bvh:{row0 + 200}: frame 200: 'x' is not a number"):
+        read_bvh(path)
+    path, row0 = _motion_edit(tmp_path, rows={10: " ".join(["nan"] * 66)})
+    with pytest.raises(BvhError, match=rf"bad\.bvh:{row0}: MOTION holds NaN or infinite values"):
+        read_bvh(path)
+    path, _ = _motion_edit(tmp_path, frames=100)
+    assert read_bvh(path).n_frames == 100
+    assert "'Frames: 100' but the file holds 300 frames; reading the first 100" in capfd.readouterr().err
+
+
+def test_frame_count_the_file_cannot_hold_is_truncation(tmp_path):
+    """'Frames:' far beyond what the file can hold: reported (with the rows found) before any
+    array of that size is made."""
+    path, row0 = _motion_edit(tmp_path, frames=10**13)
+    with pytest.raises(BvhError, match=rf"bad\.bvh:{row0 + 299}: truncated MOTION block: header says "
+                                       rf"10000000000000 frames, found 300"):
+        read_bvh(path)

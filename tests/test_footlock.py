@@ -45,21 +45,45 @@ def test_batched_legs_equal_frame_by_frame(fixture_cache):
     assert np.allclose(batched.rotations, np.stack([r for _, r in one]), atol=1e-12)
 
 
+def _skating_trot(m_per_frame: float) -> DogMotion:
+    """The real MANN trot (with its contacts) dragged forward this much extra per frame."""
+    m = load_dataset(FIXTURES / "dog", progress=False).motion("D1_009_KAN01_001_excerpt")
+    pos = m.positions.copy()
+    pos[..., 0] += m_per_frame * np.arange(m.n_frames)[:, None]
+    return DogMotion(pos, m.rotations.copy(), 60.0, m.contacts.copy())
+
+
 def test_a_released_pin_fades_instead_of_popping(fixture_cache):
     """A skating body pulls a pinned paw beyond MAX_PULL_M: the pin lets go and fades out.
     Regression: the paw jumped back to the body in one frame and was pinned again at once
     (0.195 m in a frame on this clip, 1143 m/s^2 on a generated walk backwards)."""
-    ds = load_dataset(FIXTURES / "dog", progress=False)
-    m = ds.motion("D1_009_KAN01_001_excerpt")
-    pos = m.positions.copy()
-    pos[..., 0] += 0.008 * np.arange(m.n_frames)[:, None]        # skate 0.48 m/s
-    skating = DogMotion(pos, m.rotations.copy(), 60.0, m.contacts.copy())
+    skating = _skating_trot(0.008)                                  # skate 0.48 m/s
+    pos = skating.positions
     locked = lock_feet(skating)
 
     def step(x):
         return np.linalg.norm(np.diff(x.positions[:, list(DOG.paws)], axis=0), axis=-1).max()
     assert not np.allclose(locked.positions, pos)
     assert step(locked) <= step(skating) + 1e-6          # never faster than the paw itself
+
+
+def test_a_released_paw_catches_up_through_the_air(fixture_cache, monkeypatch):
+    """A pinned paw held back while the body moved on catches up when it is released: over the
+    floor that is skating at a speed no planted paw has, so it goes through the air, at most
+    SWING_LIFT_M up, and the paws slide less for it."""
+    import t2f.footlock as F
+    from t2f.ground import PAW_STANCE_M
+    skating = _skating_trot(0.004)                                  # skate 0.24 m/s
+    lifted = lock_feet(skating)
+    monkeypatch.setattr(F, "SWING_LIFT_M", 0.0)
+    skimming = lock_feet(skating)
+    up = lifted.positions[:, list(DOG.paws), 2] - skimming.positions[:, list(DOG.paws), 2]
+    assert up.max() > 0.01 and up.min() > -1e-9                  # some paws lifted, none lowered
+    assert (lifted.positions[:, list(DOG.paws), 2] - PAW_STANCE_M).max() <= \
+        max((skimming.positions[:, list(DOG.paws), 2] - PAW_STANCE_M).max(), F.SWING_LIFT_M) + 1e-6
+    assert foot_sliding(lifted) < 0.95 * foot_sliding(skimming)
+    bl = np.linalg.norm(lifted.positions[:, 1:] - lifted.positions[:, DOG.parents[1:]], axis=-1)
+    assert np.allclose(bl, DOG.bone_lengths()[1:], atol=1e-6)     # by IK: the bones keep their length
 
 
 

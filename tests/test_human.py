@@ -210,3 +210,63 @@ def test_another_rig_drives_the_same_dog(tmp_path, bandai_dog, fixture):
     assert d.mean() <= PATH_TOLERANCE_M[0] and d.max() <= PATH_TOLERANCE_M[1], (d.mean(), d.max())
     assert abs(m["dog_travel_m"] - ref_m["dog_travel_m"]) <= 0.1
     assert [r["mode"] for r in m["modes"]] == [r["mode"] for r in ref_m["modes"]]
+
+
+# ------------------------------------------------------------------ long clips, in blocks
+from t2f import convention  # noqa: E402
+from t2f.bvh import read_bvh  # noqa: E402
+from t2f.convention import in_place_start, resample_linear_in_place  # noqa: E402
+from t2f.human import human_from_bvh, load_bvh  # noqa: E402
+
+#: a block bigger than any fixture: the clip in one piece
+WHOLE = 10**9
+
+
+def _at_60fps(tmp_path, name):
+    """The fixture's rows played at exactly 60 fps: the path that does not resample."""
+    b = read_bvh(FIXTURES / "human" / name)
+    b.frame_time = 1 / 60
+    write_bvh(tmp_path / name, b)
+    return tmp_path / name
+
+
+@pytest.mark.parametrize("name,at_60", [("bandai_walk_excerpt.bvh", False), ("cmu_131_03_excerpt.bvh", False),
+                                        ("mixamo_walk_excerpt.bvh", False), ("cmu_131_03_excerpt.bvh", True)])
+def test_blocks_do_not_change_the_result(tmp_path, monkeypatch, name, at_60):
+    """Read, FK and resampled in blocks of any size, a clip gives the positions it gives in one
+    piece, to the bit: 30 fps up to 60, 120 fps down to 60 and 60 fps as is, both with their
+    T-pose frame dropped, toes at the end of a Mixamo End Site chain."""
+    path = _at_60fps(tmp_path, name) if at_60 else FIXTURES / "human" / name
+    short = read_bvh(path)
+    short.motion = short.motion[:40]                 # frames 0 and 1 in blocks of their own
+    monkeypatch.setattr(convention, "RESAMPLE_BLOCK_FRAMES", WHOLE)
+    whole = human_from_bvh(read_bvh(path), str(path), block_frames=WHOLE)
+    whole_short = human_from_bvh(short, block_frames=WHOLE)
+    assert whole.n_frames > 100
+    monkeypatch.setattr(convention, "RESAMPLE_BLOCK_FRAMES", 7)
+    assert np.array_equal(human_from_bvh(short, block_frames=1).positions, whole_short.positions)
+    for block in (29, 64):
+        for h in (human_from_bvh(read_bvh(path), str(path), block_frames=block), load_bvh(path, block)):
+            assert np.array_equal(h.positions, whole.positions), block
+            assert (h.convention, h.floor_shift_m) == (whole.convention, whole.floor_shift_m)
+    assert np.array_equal(load_human(path).positions, whole.positions)
+
+
+@pytest.mark.parametrize("fps", [24, 25, 29.97, 30, 50, 59.94, 60, 100, 120, 240])
+def test_resampling_in_place_gives_what_resampling_gives(monkeypatch, fps):
+    """The clip at the end of a buffer, resampled into its front, in blocks: the values of
+    resample_linear; the clip without its first frame too (a dropped T-pose frame)."""
+    x = np.random.default_rng(3).normal(size=(97, 4, 3))
+    monkeypatch.setattr(convention, "RESAMPLE_BLOCK_FRAMES", 5)
+    start = in_place_start(len(x), fps)
+    for drop in (0, 1):
+        buf = np.full((start + len(x), 4, 3), np.nan)
+        buf[start:] = x
+        n = resample_linear_in_place(buf, start + drop, fps)
+        assert np.array_equal(buf[:n], resample_linear(x[drop:], fps)), drop
+    if start > 0:
+        with pytest.raises(ValueError, match="resampling in place needs the clip at frame"):
+            resample_linear_in_place(np.zeros((len(x) + start - 1, 4, 3)), start - 1, fps)
+    blocked = resample_linear(x, fps)
+    monkeypatch.setattr(convention, "RESAMPLE_BLOCK_FRAMES", WHOLE)
+    assert np.array_equal(blocked, resample_linear(x, fps))

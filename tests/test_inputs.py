@@ -253,3 +253,16 @@ def test_sim_teleporting_root(bad, tmp_path):
 
 def test_sim_report_is_a_directory(tmp_path):
     one_line_error(run("t2f-sim", DOG, "--report", tmp_path), "t2f-sim", r"argument --report: .* is a directory")
+
+
+def test_live_on_a_still_image_sees_the_person(tmp_path):
+    """A still image (or a one-frame video) holds one picture: the tracker is shown it as often
+    as its presence gate needs, so the person in it is seen (issue 15: 'no person in view')."""
+    out = tmp_path / "s.json"
+    r = run("t2f-live", "--source", FIX / "capture" / "tennis_standing.jpg", "--bvh", tmp_path / "d.bvh",
+            "--json", out, "--quiet", "--steps", "2")
+    assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
+    assert "no person in view" not in r.stderr
+    s = json.loads(out.read_text())
+    assert s["frames"] == 1 and s["person_fraction"] == 1.0
+    assert load_dog_bvh(tmp_path / "d.bvh").n_frames >= 2

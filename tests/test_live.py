@@ -215,12 +215,15 @@ def test_kill_9_leaves_a_sidecar_that_recovers_to_a_bvh(tmp_path):
     assert p.poll() is None, "the run ended before the kill"
     os.killpg(p.pid, signal.SIGKILL)
     p.communicate(timeout=60)
-    assert not outs["bvh"].exists() and side.is_file()
+    assert side.is_file()
     r = _live("--recover", side, "--bvh", tmp_path / "recovered.bvh")
     assert r.returncode == 0, r.stderr[-2000:]
     m = load_dog_bvh(tmp_path / "recovered.bvh")
     assert read_bvh(tmp_path / "recovered.bvh").names == list(DOG.names)
     assert m.n_frames >= 24 and np.isfinite(m.positions).all()
+    if outs["bvh"].exists():   # the BVH streamed so far (post-processed frames lag the sidecar's) opens too
+        streamed = load_dog_bvh(outs["bvh"])
+        assert streamed.n_frames <= m.n_frames and np.isfinite(streamed.positions).all()
     from capture.session import SessionReader
     reader = SessionReader(outs["record"])           # the recording, flushed per line, replays
     try:
@@ -378,7 +381,7 @@ for k in range(0, 120, 32):
     s.dog(DogChunk(part, k, k / 60, ("walk",) * part.n_frames))
     s.status(LiveStatus(k / 60, 12.0, 110.0, 0.4, 30.0, "walk"))
     time.sleep(0.5)
-rep = s.close(LiveResult(m, (), {{}}))
+rep = s.close(LiveResult(m.n_frames, (), {{}}))
 assert s._text[0] == ("mode", "walk") and rep["viewer_frames"] > 0, rep
 print("ok", rep)
 """

@@ -73,7 +73,7 @@ def test_live_sink_drops_camera_images_first_never_the_dog(tmp_path):
         sink.status(LiveStatus(t, 12.0, 100.0, 0.4, 30.0, "walk"))
         sink.preview(PreviewFrame(t, image, motion.positions[k], "walk",
                                   human=np.zeros((19, 3)), landmarks_px=np.full((33, 2), 10.0)))
-    rep = sink.close(LiveResult(motion, (), {}))
+    rep = sink.close(LiveResult(motion.n_frames, (), {}))
     rows = entity_rows(out)
     assert rep["rerun_camera_frames_dropped"] > 0
     assert rep["rerun_camera_frames"] + rep["rerun_camera_frames_dropped"] == 200
@@ -94,7 +94,7 @@ def test_file_runs_keep_every_image(tmp_path):
     image = np.random.default_rng(1).integers(0, 255, (360, 480, 3), dtype=np.uint8)
     for k in range(60):
         sink.preview(PreviewFrame(k / 30, image, motion.positions[k], "sit"))      # nobody: no landmarks
-    rep = sink.close(LiveResult(motion, (), {}))
+    rep = sink.close(LiveResult(motion.n_frames, (), {}))
     rows = entity_rows(out)
     assert rep["rerun_camera_frames_dropped"] == 0
     assert rows["/camera/image"] == rows["/camera/landmarks"] == rows["/world/human/joints"] == 60

@@ -271,7 +271,7 @@ def _main(argv: list[str] | None, stopper: "_Stopper") -> int:
         commit = a.commit_frames or (LIVE_COMMIT_FRAMES if (a.realtime or is_camera) else NEW_FRAMES)
         extra["commit_frames"] = commit
         stream = TransferStream(gen, mode=a.mode, seed=a.seed, footlock=not a.no_footlock,
-                                smooth=not a.no_smooth, replan=ReplanConfig(commit))
+                                smooth=not a.no_smooth, replan=ReplanConfig(commit), streaming=True)
         samples = human_samples(source, estimator, a.record, a.fov,
                                 preview_h=VideoSink.HEIGHT if (a.video or a.rerun or a.rerun_save) else None)
         meta = LiveMeta(a.source, source_fps, is_camera)

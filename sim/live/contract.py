@@ -3,7 +3,9 @@ is given, as plain values.
 
 A sink never sees the pipeline, so it cannot depend on how the pipeline counts frames or
 keeps its state.  It is opened once with the run's ``LiveMeta``, then given every ``DogChunk``
-as it is generated (each stamped with the source-clock time of its first frame) and every
+as it is generated (each stamped with the source-clock time of its first frame: the raw plan,
+for whatever shows the dog now), the post-processed motion once it is final (``motion``: each
+frame once, in order, what a file holds; it lags the chunks by a few frames) and every
 ``PreviewFrame`` (a camera image with the dog frame and mode of the same instant, and the
 person in 2D and 3D), a ``LiveStatus`` after every input frame (the status line's figures),
 and closed exactly once with the ``LiveResult`` -- also on Ctrl-C or a crash, since the
@@ -57,7 +59,7 @@ class LiveStatus:
 
 @dataclass(frozen=True)
 class LiveResult:
-    motion: DogMotion           # the whole dog motion, post-processed (smoothing, paw pinning)
+    frames: int                 # post-processed dog frames given to Sink.motion
     modes: tuple[Mode, ...]     # per dog frame
     stats: dict                 # the pipeline's figures (sim.live.pipeline.Stats.summary)
     reports: dict = field(default_factory=dict)   # what the sinks closed before this one returned
@@ -71,6 +73,9 @@ class Sink:
 
     def dog(self, chunk: DogChunk) -> None:
         pass
+
+    def motion(self, motion: DogMotion) -> None:
+        """The next post-processed frames (smoothing, grounding, paw pinning), final."""
 
     def preview(self, frame: PreviewFrame) -> None:
         pass

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import bisect
 import dataclasses
+from array import array
 import queue
 import sys
 import threading
@@ -46,9 +47,11 @@ class Stats:
     person_frames: int = 0
     dropped_frames: int = 0
     dog_frames: int = 0
-    pose_ms: list = field(default_factory=list)
-    gen_ms: list = field(default_factory=list)
-    latency_s: list = field(default_factory=list)
+    # one number per frame or window over the whole run: compact arrays (8 bytes each, where a
+    # list of floats takes 32), so an hour adds a few MB
+    pose_ms: array = field(default_factory=lambda: array("d"))
+    gen_ms: array = field(default_factory=lambda: array("d"))
+    latency_s: array = field(default_factory=lambda: array("d"))
     t_first_wall: float | None = None
     t_last_wall: float = 0.0
     t_first_s: float | None = None          # source clock of the first and the last sample
@@ -93,8 +96,9 @@ class Pipeline:
         self.stop_event = threading.Event()
         self.status = status
         self.error: BaseException | None = None
-        self.chunks: list[DogChunk] = []
+        self.chunks: list[DogChunk] = []           # the latest (see _forget_chunks)
         self._chunk_t0: list[float] = []
+        self.post_frames = 0                        # post-processed frames given to the sinks
         self._previews: deque = deque()            # (t_s, image) waiting for their dog frame
         self._walls: deque = deque()               # (t_s, wall) of samples whose dog frame is not out yet
         self._opened: list[Sink] = []
@@ -189,7 +193,8 @@ class Pipeline:
                     self.stream.push(s.positions, s.t_s, generate=False)
                 for chunk in self.stream.generate():
                     self._emit(chunk)
-                self.stats.gen_ms += self.stream.window_ms[n_before:]
+                self._emit_motion(self.stream.take_post())
+                self.stats.gen_ms.extend(self.stream.window_ms[n_before:])
                 self._drain_previews(final=False)
                 self._status()
                 for s, _ in batch:
@@ -204,6 +209,11 @@ class Pipeline:
             self.stop_event.set()
             self.stats.t_last_wall = time.perf_counter()
             th.join(timeout=5)
+            try:                # however the run ended, the motion generated so far goes out
+                self._emit_motion(self.stream.finish())
+            except Exception as e:
+                print(f"t2f-live: the last {self.stream.ro.n_frames - self.post_frames} dog frames were lost "
+                      f"({type(e).__name__}: {e})", file=sys.stderr)
             self._close_sinks(self._result())
         if self.error is not None and not isinstance(self.error, KeyboardInterrupt):
             raise self.error
@@ -221,11 +231,27 @@ class Pipeline:
         if s.image is not None:
             self._previews.append((s.t_s, s.image, s.positions, s.landmarks_px))
 
+    def _emit_motion(self, parts) -> None:
+        for m in parts:
+            self.post_frames += m.n_frames
+            for sink in self._opened:
+                sink.motion(m)
+
+    def _forget_chunks(self) -> None:
+        """Let go of the chunks no preview can ask for again: those that end over
+        PREVIEW_BUFFER_S before the oldest camera frame waiting (or the newest dog frame)."""
+        t = self._previews[0][0] if self._previews else self.chunks[-1].t_end_s
+        k = bisect.bisect_left(self._chunk_t0, t - PREVIEW_BUFFER_S) - 1
+        if k > 0:
+            del self.chunks[:k], self._chunk_t0[:k]
+
     def _emit(self, chunk: DogChunk) -> None:
         now = time.perf_counter()
         st = self.stats
         self.chunks.append(chunk)
         self._chunk_t0.append(chunk.t0_s)
+        if len(self.chunks) > 64:
+            self._forget_chunks()
         st.dog_frames += chunk.n_frames
         # latency of each dog frame: from the reading of the human frame of its instant
         half = 0.5 / FPS
@@ -267,7 +293,7 @@ class Pipeline:
         return c.motion.positions[i], c.modes[i]
 
     def _result(self) -> LiveResult:
-        return LiveResult(self.stream.motion(), tuple(self.stream.modes), self.stats.summary())
+        return LiveResult(self.post_frames, tuple(self.stream.modes[:self.post_frames]), self.stats.summary())
 
     def _close_sinks(self, result: LiveResult) -> None:
         """Close every opened sink once, in order, each seeing the reports of those before it;

@@ -20,7 +20,7 @@ import numpy as np
 
 from capture.cliutil import write_json
 from sim.live.contract import DogChunk, LiveMeta, LiveResult, LiveStatus, PreviewFrame, Sink
-from t2f.dogmotion import save_dog_bvh
+from t2f.dogmotion import DogBvhWriter, DogMotion
 from t2f.transfer.modes import mode_ranges
 
 #: the nice value of a sink's own thread (Linux: per thread): previews yield the cores to pose
@@ -38,17 +38,20 @@ def background_thread() -> None:
 
 
 class BvhSink(Sink):
-    """The whole dog motion as one BVH, written when the run ends (however it ends).  Meanwhile
-    every chunk goes to the sidecar ``OUT.bvh.partial`` (sim.live.sidecar, flushed per chunk),
-    so a killed run leaves what `t2f-live --recover OUT.bvh.partial --bvh OUT.bvh` turns into
-    the BVH so far; a run that ends writes the BVH and removes it.  ``post``: the stream's
-    post-processing (smooth, footlock), which recovery applies too."""
+    """The dog motion as one BVH, written as it becomes final (t2f.dogmotion.DogBvhWriter: a
+    valid BVH of the frames so far at any moment, in constant memory over an hour).  Every raw
+    chunk also goes to the sidecar ``OUT.bvh.partial`` (sim.live.sidecar, flushed per chunk),
+    so a killed run also leaves what `t2f-live --recover OUT.bvh.partial --bvh OUT.bvh` turns
+    into the BVH up to the last generated frame; a run that ends removes it.  ``post``: the
+    stream's post-processing (smooth, footlock), which recovery applies too.  A run with fewer
+    than 2 frames leaves no BVH."""
 
     def __init__(self, path: str | Path, post: dict | None = None):
         from sim.live.sidecar import SidecarWriter, sidecar_path
         self.path = Path(path)
         self.sidecar = SidecarWriter(sidecar_path(self.path))
         self.post = dict(post or {"smooth": True, "footlock": True})
+        self.writer = None
 
     def open(self, meta: LiveMeta) -> None:
         self.sidecar.open({"source": meta.source, "bvh": str(self.path), **self.post})
@@ -56,9 +59,16 @@ class BvhSink(Sink):
     def dog(self, chunk: DogChunk) -> None:
         self.sidecar.append(chunk.first_frame, chunk.motion)
 
+    def motion(self, motion: DogMotion) -> None:
+        if self.writer is None:          # not at open(): a run that never starts writes nothing
+            self.writer = DogBvhWriter(self.path).open()
+        self.writer.write(motion)
+
     def close(self, result: LiveResult) -> dict:
-        if result.motion.n_frames >= 2:
-            save_dog_bvh(self.path, result.motion)
+        if self.writer is not None:
+            self.writer.close()
+            if self.writer.n_frames < 2:
+                self.path.unlink(missing_ok=True)
         self.sidecar.close(remove=True)
         return {}
 

@@ -52,7 +52,8 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     from t2f.bvh import BvhError
-    from t2f.dogmotion import DogMotion, save_dog_bvh
+    from t2f.convention import FPS
+    from t2f.dogmotion import DogBvhWriter
     from t2f.generator import Generator
     from t2f.human import load_human
     from t2f.transfer.modes import parse_mode_spec
@@ -74,23 +75,31 @@ def main(argv: list[str] | None = None) -> int:
     if human.n_frames < 2:
         fail("t2f-retarget", f"{a.human}: clip too short ({human.n_frames} frames)")
 
-    done = []
+    # the motion streams out: the BVH (valid at any moment: a killed run leaves the frames so
+    # far) and the Rerun recording get each post-processed frame once, and nothing is kept
+    rec = None
+    if a.rerun_save:
+        from t2f.rerun_log import close_recording, open_recording, send_dog, send_human, send_modes
+        rec = open_recording("t2f-retarget", a.rerun_save, camera=False)
+        send_human(rec, human.positions, 0.0, human.fps)
+    writer = DogBvhWriter(a.output).open()
 
-    def keep(w):
-        done.append(w)
+    def out(m):
+        if rec is not None:
+            send_dog(rec, m.positions, writer.n_frames / FPS)
+        writer.write(m)
 
     try:
-        res = retarget(gen, human, mode=a.mode, gamma=a.gamma, seed=a.seed, progress=True, on_window=keep,
+        res = retarget(gen, human, mode=a.mode, gamma=a.gamma, seed=a.seed, progress=True, keep=False, on_post=out,
                        footlock=not a.no_footlock, smooth=not a.no_smooth, start=a.start)
     except KeyboardInterrupt:
-        if done:
-            import numpy as np
-            part = DogMotion(np.concatenate([w.positions for w in done]), np.concatenate([w.rotations for w in done]))
-            save_dog_bvh(a.output, part)
-            print(f"t2f-retarget: interrupted; wrote the {part.n_frames} frames generated so far to {a.output}",
-                  file=sys.stderr)
+        writer.close()
+        if rec is not None:
+            close_recording(rec)
+        print(f"t2f-retarget: interrupted; wrote the {writer.n_frames} frames generated so far to {a.output}",
+              file=sys.stderr)
         return 130
-    save_dog_bvh(a.output, res.dog)
+    writer.close()
     m = res.metrics
     print(f"{a.output}: {m['frames']} frames ({m['seconds']:.1f} s) in {m['wall_s']:.1f} s; "
           f"path error {m['path_error_m']:.3f} m, heading error {m['heading_error_deg']:.1f} deg, "
@@ -100,13 +109,10 @@ def main(argv: list[str] | None = None) -> int:
         write_json(a.json, m)
     if a.plot:
         plot_retarget(res, human, a.plot, title=Path(a.human).name)
-    if a.rerun_save:
-        from t2f.rerun_log import close_recording, open_recording, send_dog, send_human
-        rec = open_recording("t2f-retarget", a.rerun_save, camera=False)
-        send_human(rec, human.positions, 0.0, human.fps)
-        send_dog(rec, res.dog.positions, 0.0, list(res.stream.modes))
+    if rec is not None:
+        send_modes(rec, res.stream.modes[:writer.n_frames])
         close_recording(rec)
-        print(f"wrote {a.rerun_save} (Rerun: {res.dog.n_frames} dog frames)")
+        print(f"wrote {a.rerun_save} (Rerun: {writer.n_frames} dog frames)")
     return 0
 
 

@@ -227,6 +227,27 @@ def bench_section(g, live) -> list[str]:
     return out
 
 
+def memory_section(d: Path) -> list[str]:
+    """bench_memory*.json (tests/memory_bench.py): peak memory over long inputs."""
+    files = sorted(d.glob("bench_memory*.json"))
+    if not files:
+        return []
+    out = ["## Memory", "",
+           "Peak resident memory (the kernel's, `ru_maxrss`) of whole commands on long inputs, built from the "
+           "committed fixtures by `tests/memory_bench.py` (goal: <= 500 MB for 10 minutes and an hour):", "",
+           "| input | command | peak MB | MB at a quarter / at the end | growth MB/min | wall s |", "|---|---|---|---|---|---|"]
+    for f in files:
+        r = json.loads(f.read_text())
+        for kind, what in (("retarget", "`t2f-retarget` a looped Bandai walk"),
+                           ("session", "`t2f-live` replaying a looped recorded session")):
+            m = r.get(kind)
+            if m:
+                out.append(f"| {r['minutes']:g} min | {what} | **{m['peak_rss_mb']:.0f}** | {_f(m['rss_quarter_mb'], '.0f')} / "
+                           f"{_f(m['rss_end_mb'], '.0f')} | {_f(m['growth_mb_per_min'], '.1f')} | {m['wall_s']:.0f} |")
+    return out + ["", f"DDIM steps as run (memory does not depend on them; time does): "
+                  + ", ".join(f"{json.loads(f.read_text())['steps']}" for f in files) + ".", ""]
+
+
 def live_section(d: Path) -> list[str]:
     files = sorted(d.glob("live_*.json"))
     if not files:
@@ -258,6 +279,7 @@ def results_page(d: Path) -> str:
     lines += bench_section(_load(d, "bench_generator.json"), _load(d, "bench_live.json"))
     if _load(d, "bench_live_litert.json"):
         lines += bench_section(None, _load(d, "bench_live_litert.json"))
+    lines += memory_section(d)
     lines += live_section(d)
     lines += ["## MuJoCo dog", "", "See [sim_report.md](sim_report.md) (retargeting, plausibility, broken motions).", ""]
     return "\n".join(lines) + "\n"

@@ -28,16 +28,15 @@ import numpy as np
 from t2f.convention import FPS
 from t2f.dogmotion import DogMotion, root_heading
 from t2f.features import CONTEXT, WINDOW
-from t2f.footlock import lock_feet
-from t2f.ground import ground
 from t2f.generator import Generator, WindowRequest
+from t2f.metrics import SlidingMeter
 from t2f.rollout import POSES_FILE, Rollout, default_pose
 from t2f.rotations import axis_angle_matrix, yaw_matrix
 from t2f.skeleton import DOG
-from t2f.smooth import smooth_motion
 from t2f.transfer.features import human_features
 from t2f.transfer.heights import inpaint_targets
 from t2f.transfer.modes import AutoMode, parse_mode_spec, signals
+from t2f.transfer.post import PostStream, postprocess  # noqa: F401  (postprocess: re-exported)
 from t2f.transfer.presets import Mode, Preset, forced, parse_preset
 from t2f.transfer.reach import capped_target
 
@@ -113,18 +112,6 @@ class DogChunk:
         return self.t0_s + (self.n_frames - 1) / FPS
 
 
-def postprocess(m: DogMotion, smooth: bool, footlock: bool) -> DogMotion:
-    """Temporal smoothing (t2f.smooth), then the whole dog on the floor or in a ballistic
-    flight (t2f.ground) and planted paws pinned (t2f.footlock)."""
-    if smooth:
-        m = smooth_motion(m)
-    if footlock:
-        # grounded again after pinning: a pin held back by a leg at full stretch can lift the
-        # dog's lowest paw off the floor
-        m = ground(lock_feet(ground(m, lift=False)))
-    return m
-
-
 @functools.lru_cache(maxsize=64)
 def preset_for(mode: str) -> Preset:
     """The preset of a per-frame mode; "idle" (nobody in view yet) behaves like walking."""
@@ -136,19 +123,90 @@ def head_offset() -> np.ndarray:
         return z["head_offset"].astype(np.float64)
 
 
+class _Recent:
+    """A list indexed by frame that keeps only its newest items (``trim``): the human frames
+    the next windows still read.  ``len`` counts every item ever appended."""
+
+    def __init__(self):
+        self.items: list = []
+        self.base = 0
+
+    def __len__(self) -> int:
+        return self.base + len(self.items)
+
+    def append(self, x) -> None:
+        self.items.append(x)
+
+    def __getitem__(self, i: int):
+        if i < 0:
+            return self.items[i]
+        if i < self.base:
+            raise IndexError(f"frame {i} was let go (kept: {self.base}..)")
+        return self.items[i - self.base]
+
+    def truncate(self, n: int) -> None:
+        del self.items[max(n - self.base, 0):]
+
+    def trim(self, before: int) -> None:
+        k = before - self.base
+        if k > 0:
+            del self.items[:k]
+            self.base = before
+
+
+class PathTrack:
+    """The dog's target xy per frame, (F, 2), in one growing array (not a list of arrays: an
+    hour is 216,000 frames)."""
+
+    def __init__(self):
+        self._a = np.zeros((1024, 2))
+        self._n = 0
+
+    def __len__(self) -> int:
+        return self._n
+
+    def append(self, xy: np.ndarray) -> None:
+        if self._n == len(self._a):
+            self._a = np.concatenate([self._a, np.zeros_like(self._a)])
+        self._a[self._n] = xy
+        self._n += 1
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return self._a[:self._n][i]
+        if i < 0:
+            i += self._n
+        if not 0 <= i < self._n:
+            raise IndexError(i)
+        return self._a[i]
+
+    def truncate(self, n: int) -> None:
+        self._n = min(self._n, n)
+
+
 class TransferStream:
+    """Human frames in (``push``), dog frames out: the raw chunks of each window as they are
+    planned (``DogChunk``, for a live view) and, with ``streaming=True``, the post-processed
+    frames once final (``take_post``) while everything older is let go, so memory stays the
+    same over an hour.  Without it the whole motion is kept (``motion()``)."""
+
     def __init__(self, gen: Generator, mode: str = "auto", gamma: float | None = None,
                  seed: int = 0, start: str = "stand", look: bool | None = None, footlock: bool = True,
-                 smooth: bool = True, replan: ReplanConfig | None = None):
+                 smooth: bool = True, replan: ReplanConfig | None = None, streaming: bool = False):
         self.gen, self.seed, self.footlock, self.smooth = gen, seed, footlock, smooth
         self.replan = replan or ReplanConfig()
+        self.streaming = streaming
+        self.post = PostStream(smooth, footlock) if streaming else None
+        self._post_out: list[DogMotion] = []
+        self._fed = 0                                # frames handed to self.post
+        self.raw_sliding = SlidingMeter()            # the raw model output's, as it goes
         self.whole, self.ranges = parse_mode_spec(mode)
         self.gamma_override, self.look_override = gamma, look
         self.ro = Rollout(gen, default_pose(start), seed)
-        self.h: list[np.ndarray | None] = []        # human frames at FPS (None = no person)
+        self.h = _Recent()                           # human frames at FPS (None = no person)
         self.modes: list[Mode] = []
         self.auto = AutoMode(fps=FPS)
-        self.path: list[np.ndarray] = []             # dog target xy per frame
+        self.path = PathTrack()                      # dog target xy per frame
         self.dheading: float | None = None           # dog heading - human heading
         self.dog0_xy = self.ro.context().positions[-1, DOG.root, :2].copy()
         self.dog0_heading = float(root_heading(self.ro.context().rotations[-1, DOG.root]))
@@ -159,6 +217,9 @@ class TransferStream:
         self.window_ms: list[float] = []
         self._buf = np.empty((0, 19, 3))             # see _human_array
         self._n_filled, self._first, self._scanned = 0, None, 0
+        self._first_pose: np.ndarray | None = None   # the first person seen
+        self._bbase = 0                              # frame of self._buf[0]
+        self._modes_seen: dict[str, Mode] = {}       # one Mode object per spelling
         self._o = 0                                  # first human frame of the current features
         self.n_human_frames = 0
         self._absent = 0                             # frames in a row with nobody in view
@@ -208,14 +269,45 @@ class TransferStream:
         while self.ro.n_frames < n_real:
             self.h.append(self.h[-1] if self.h else None)
             out += self._generate_ready()
-        self.h = self.h[:n_real]
+        self.h.truncate(n_real)
         self._n_filled = min(self._n_filled, n_real)      # the held frames are gone again
         self._scanned = min(self._scanned, n_real)
         return out
 
+    def _finish_post(self) -> None:
+        """Every frame generated, up to the human's length, through the post-processing."""
+        if self.streaming:
+            self._feed(min(max(self.n_human_frames, CONTEXT), self.ro.n_frames))
+            m = self.post.flush()
+            if m is not None:
+                self._post_out.append(m)
+
+    def take_post(self) -> list[DogMotion]:
+        """(streaming) The post-processed frames that became final since the last call, in order."""
+        out, self._post_out = self._post_out, []
+        return out
+
+    def finish(self) -> list[DogMotion]:
+        """(streaming) After flush(), or when stopped early: the rest of the post-processed
+        frames.  The motion ends at the frames generated so far."""
+        self._finish_post()
+        return self.take_post()
+
+    def _feed(self, upto: int) -> None:
+        if upto > self._fed:
+            raw = self.ro.frames(self._fed, upto)
+            self.raw_sliding.push(raw.positions[:, list(DOG.paws)])
+            m = self.post.push(raw)
+            if m is not None:
+                self._post_out.append(m)
+            self._fed = upto
+            self.ro.forget(self._fed)
+
     def motion(self, post: bool = True) -> DogMotion:
         """Everything generated so far, trimmed to the human's length, post-processed as the
         stream was told (``post=False``: the raw model output)."""
+        if self.streaming:
+            raise RuntimeError("a streaming TransferStream keeps no motion: use take_post()")
         m = self.ro.motion()
         n = max(self.n_human_frames, CONTEXT)
         return postprocess(m.slice(0, min(n, m.n_frames)), self.smooth and post, self.footlock and post)
@@ -240,43 +332,55 @@ class TransferStream:
         chunk = DogChunk(new, first, self.time_of(first), tuple(self.modes[first:first + keep]))
         end = first + keep
         if len(self.modes) > end or len(self.path) > end:
-            del self.modes[end:], self.path[end:]
+            del self.modes[end:]
+            self.path.truncate(end)
             self.auto, self._absent = snap
+        if self.streaming:
+            # the last CONTEXT frames change again when the next window blends into them
+            self._feed(min(self.ro.n_frames - CONTEXT, max(self.n_human_frames, CONTEXT)))
+        # the human frames no window reads again
+        self.h.trim(min(self._n_filled, len(self.modes), self._o) - 1)
         return chunk
 
-    def _human_array(self, n: int) -> np.ndarray | None:
-        """First n human frames with gaps (no person) filled by the last seen pose (before the
+    def _human_array(self, n: int, o: int) -> np.ndarray | None:
+        """Human frames [o, n) with gaps (no person) filled by the last seen pose (before the
         first person: that person's first pose); frames past the newest are extrapolated
-        (:meth:`_extrapolate`).  Kept in a growing buffer, filled once per real frame, so a
-        long session does not cost more per window."""
+        (:meth:`_extrapolate`).  Kept in a buffer filled once per real frame, which lets go of
+        the frames before ``o`` (no later window reads them), so a long session costs neither
+        more per window nor more memory."""
         real = min(n, len(self.h))
         while self._first is None and self._scanned < real:
             if self.h[self._scanned] is not None:
-                self._first = self._scanned
+                self._first, self._first_pose = self._scanned, self.h[self._scanned]
             self._scanned += 1
         if self._first is None:
             return None
-        if self._buf.shape[0] < n:
-            grown = np.empty((max(n, 2 * self._buf.shape[0], 1024), 19, 3))
-            grown[:self._n_filled] = self._buf[:self._n_filled]
-            self._buf = grown
+        if n - self._bbase > self._buf.shape[0]:
+            keep = max(min(o, self._n_filled - 1), self._bbase) - self._bbase   # frames before o go
+            filled = self._n_filled - self._bbase
+            size = max(n - self._bbase - keep, 2 * (filled - keep), 1024)
+            grown = np.empty((size, 19, 3))
+            grown[:filled - keep] = self._buf[keep:filled]
+            self._buf, self._bbase = grown, self._bbase + keep
+        b = self._bbase
         for i in range(self._n_filled, real):
             p = self.h[i]
             if p is not None:
-                self._buf[i] = p
+                self._buf[i - b] = p
             else:
-                self._buf[i] = self.h[self._first] if i <= self._first else self._buf[i - 1]
+                self._buf[i - b] = self._first_pose if i <= self._first else self._buf[i - 1 - b]
         self._n_filled = max(self._n_filled, real)
         if n > real:
-            self._buf[real:n] = self._extrapolate(real, n - real)
-        return self._buf[:n]
+            self._buf[real - b:n - b] = self._extrapolate(real, n - real)
+        return self._buf[o - b:n - b]
 
     def _extrapolate(self, real: int, n: int) -> np.ndarray:
         """(n, 19, 3) the newest pose (frame ``real - 1``) moved on at the body's mean horizontal
         velocity over the last ``velocity_s``: a walking person walks on, a still one stays."""
-        last = self._buf[real - 1]
-        k = min(int(round(self.replan.velocity_s * FPS)), real - 1 - (self._first or 0))
-        v = (last[:, :2] - self._buf[real - 1 - k, :, :2]).mean(0) / k if k > 0 else np.zeros(2)
+        b = self._bbase
+        last = self._buf[real - 1 - b]
+        k = min(int(round(self.replan.velocity_s * FPS)), real - 1 - max(self._first or 0, b))
+        v = (last[:, :2] - self._buf[real - 1 - k - b, :, :2]).mean(0) / k if k > 0 else np.zeros(2)
         out = np.repeat(last[None], n, axis=0)
         out[..., :2] += np.arange(1, n + 1)[:, None, None] * v
         return out
@@ -297,14 +401,18 @@ class TransferStream:
                 m = "idle" if gone else (self.modes[-1] if self.modes else "walk")
             else:
                 self._absent = 0
-            self.modes.append(Mode(m))
+            self.modes.append(self._mode(m))
             if self.auto.took_off is not None and self.whole is None:
                 # a jump is recognised some frames after take-off: frames since then that are
                 # not generated yet jump too, so the dog leaves the floor with the human
                 for j in range(max(self.auto.took_off, self.ro.n_frames), i):
                     if self.modes[j].is_gait and self._range_mode(j) is None:
-                        self.modes[j] = self.modes[j].with_base("jump")
+                        self.modes[j] = self._mode(self.modes[j].with_base("jump"))
                 self.auto.took_off = None
+
+    def _mode(self, m: str) -> Mode:
+        """The one Mode object of this spelling (an hour has 216,000 frames of a few modes)."""
+        return self._modes_seen.setdefault(m, Mode(m))
 
     def _preset(self, i: int) -> Preset:
         """Frame i's preset; as forced (presets.forced) where the user chose the mode (--mode
@@ -335,18 +443,19 @@ class TransferStream:
         frame ``commit_end - 1`` (the last frame it commits: see _window)."""
         ctx = self.ro.context()
         last = s + WINDOW - 1
-        human = self._human_array(s + WINDOW)
+        o = max(0, s + WINDOW - int(HISTORY_S * FPS))
+        human = self._human_array(s + WINDOW, o)
         if human is None:  # nobody seen yet: stay put, look ahead
             snap = (copy.copy(self.auto), self._absent)
             while len(self.modes) < s + WINDOW:
-                self.modes.append(Mode("idle"))
+                self.modes.append(self._mode("idle"))
             return WindowRequest(ctx.positions, ctx.rotations, ctx.contacts,
                                  target_xy=ctx.positions[-1, DOG.root, :2],
                                  target_heading=float(root_heading(ctx.rotations[-1, DOG.root]))), snap
         # features (and their calibration: standing height, neutral head pitch, floor level)
         # over the last HISTORY_S only, so a long live session costs the same per window
-        self._o = max(0, s + WINDOW - int(HISTORY_S * FPS))
-        feats = human_features(human[self._o:])
+        self._o = o
+        feats = human_features(human)
         s_o, last_o = s - self._o, last - self._o       # the window in feats' frames
         self._update_modes(feats, commit_end)
         snap = (copy.copy(self.auto), self._absent)
