@@ -18,11 +18,11 @@ from __future__ import annotations
 
 import bisect
 import dataclasses
-from array import array
 import queue
 import sys
 import threading
 import time
+from array import array
 from collections import deque
 from collections.abc import Iterator
 from dataclasses import dataclass, field
