@@ -26,11 +26,16 @@ def _kernel(sigma: float) -> np.ndarray:
 def _filter(x: np.ndarray, k: np.ndarray) -> np.ndarray:
     """Along axis 0 with edge padding; x (F, ...)."""
     r = len(k) // 2
-    pad = np.concatenate([np.repeat(x[:1], r, 0), x, np.repeat(x[-1:], r, 0)])
-    out = np.zeros_like(x)
-    for i, w in enumerate(k):
-        out += w * pad[i:i + x.shape[0]]
-    return out
+    return _filter_span(np.concatenate([np.repeat(x[:1], r, 0), x, np.repeat(x[-1:], r, 0)]), k, x.shape[0])
+
+
+def _align_signs(q: np.ndarray, prev: np.ndarray | None = None) -> None:
+    """Flip quaternions q (F, J, 4) in place so each is in the hemisphere of the one before
+    (``prev``: the frame before q[0]), so averaging over time does not cancel."""
+    for t in range(q.shape[0]):
+        ref = q[t - 1] if t else prev
+        if ref is not None:
+            q[t, np.sum(q[t] * ref, axis=-1) < 0] *= -1
 
 
 def smooth_motion(motion: DogMotion, sigma: float = SIGMA_FRAMES) -> DogMotion:
@@ -38,10 +43,7 @@ def smooth_motion(motion: DogMotion, sigma: float = SIGMA_FRAMES) -> DogMotion:
         return motion
     k = _kernel(sigma)
     q = matrix_to_quat(motion.rotations)                       # (F, J, 4)
-    # align signs along time so the average does not cancel
-    for t in range(1, q.shape[0]):
-        flip = np.sum(q[t] * q[t - 1], axis=-1) < 0
-        q[t, flip] *= -1
+    _align_signs(q)
     q = _filter(q, k)
     rot = quat_to_matrix(q / np.linalg.norm(q, axis=-1, keepdims=True))
     root = _filter(motion.positions[:, DOG.root], k)
@@ -56,7 +58,6 @@ class SmoothStream:
     whole clip (the same sign alignment, carried, and the same edge padding at both ends)."""
 
     def __init__(self, sigma: float = SIGMA_FRAMES):
-        self.sigma = sigma
         self.k = _kernel(sigma) if sigma > 0 else None
         self.r = len(self.k) // 2 if self.k is not None else 0
         self.n_in = 0                       # frames pushed
@@ -71,11 +72,7 @@ class SmoothStream:
         if self.k is None:
             return m
         q = matrix_to_quat(m.rotations)
-        prev = self._q[-1] if len(self._q) else None
-        for t in range(q.shape[0]):
-            ref = q[t - 1] if t else prev
-            if ref is not None:
-                q[t, np.sum(q[t] * ref, axis=-1) < 0] *= -1
+        _align_signs(q, self._q[-1] if len(self._q) else None)
         if self._first_q is None:
             self._first_q, self._first_root = q[0].copy(), m.positions[0, DOG.root].copy()
         self._q = np.concatenate([self._q, q])
@@ -122,7 +119,7 @@ class SmoothStream:
 
 
 def _filter_span(pad: np.ndarray, k: np.ndarray, n: int) -> np.ndarray:
-    """_filter's sum on a span already padded by the kernel radius on each side: n frames."""
+    """The kernel's weighted sum over a span already padded by its radius on each side: n frames."""
     out = np.zeros((n,) + pad.shape[1:])
     for i, w in enumerate(k):
         out += w * pad[i:i + n]
