@@ -8,7 +8,9 @@ joints above it are turned (cyclic coordinate descent, rigid rotations about eac
 lengths stay exact) to reach it.  When the contact ends
 the correction fades out over RELEASE_FRAMES, so nothing pops, and the paw makes that catch-up
 through the air (SWING_LIFT_M): held back while the body moved on, it would otherwise skim the
-floor at a speed no planted paw has.  Animators expect planted feet
+floor at a speed no planted paw has.  A free paw moving fast is kept at least as high as nine
+in ten MANN paws at that speed (SWING_CLEARANCE_M): a swing that skims the floor is a skate
+the metric and the eye both see.  Animators expect planted feet
 that do not skate; the raw model output stays available (``--no-footlock``) and every report
 states which one it measured.
 """
@@ -32,7 +34,13 @@ RELEASE_FRAMES = 6
 SWING_LIFT_M = 0.041
 #: ... the full lift for a catch-up at 1 m/s over the fade (0.1 m), less for a slower one
 SWING_LIFT_FULL_M = 1.0 * RELEASE_FRAMES / 60.0
-CCD_ITERS = 4
+#: a free paw (not pinned, not fading) is kept at least this far above its stance height at
+#: this horizontal speed: the 10th percentile of the height of MANN paws above their stance
+#: height in speed bins (all 46 clips, 60 fps; tests/test_footlock.py derives it again); a
+#: slower paw is left alone
+SWING_CLEARANCE_M = np.array([[0.25, 0.375, 0.625, 0.875, 1.25, 1.75, 2.5, 3.5, 5.0],
+                              [0.0, 0.0003, 0.0034, 0.0062, 0.0087, 0.0122, 0.0156, 0.0223, 0.0328]])
+CCD_ITERS = 8           # a paw 3 cm short of its target is within 1 mm of it after ~8
 
 
 def _chain(end: int) -> list[int]:
@@ -90,10 +98,12 @@ class FootLocker:
     """Stateful, frame by frame, so the live stream and offline clips share it.  ``plan``
     decides per frame where each paw must go (cheap, sequential); the IK runs batched."""
 
-    def __init__(self):
+    def __init__(self, fps: float = 60.0):
+        self.fps = fps
         self.anchor: list[np.ndarray | None] = [None] * 4
         self.fade = [0] * 4
         self.last_offset = [np.zeros(3) for _ in range(4)]
+        self.last_xy: list[np.ndarray | None] = [None] * 4     # the paw's input position, frame before
 
     def plan(self, paws: np.ndarray, contact: np.ndarray) -> list[np.ndarray | None]:
         """Paw End Site positions (4, 3) and predicted contacts (4,) of one frame -> per paw
@@ -101,6 +111,7 @@ class FootLocker:
         out: list[np.ndarray | None] = [None] * 4
         for k in range(4):
             p = paws[k]
+            prev, self.last_xy[k] = self.last_xy[k], p[:2].copy()
             held = self.anchor[k] is not None
             planted = contact[k] > (RELEASE_P if held else CONTACT_P) and p[2] < MAX_HEIGHT_M
             planted = planted and (held or self.fade[k] == 0)     # a fading paw is not re-pinned
@@ -126,6 +137,11 @@ class FootLocker:
                 lift = SWING_LIFT_M * min(1.0, catch_up / SWING_LIFT_FULL_M) * np.sin(np.pi * w)
                 out[k][2] = max(out[k][2], PAW_STANCE_M[k] + lift)
             floor = PAW_STANCE_M[k] - SINK_M
+            if out[k] is None and prev is not None:     # a free paw: a swing clears the floor
+                speed = float(np.linalg.norm(p[:2] - prev)) * self.fps
+                clear = PAW_STANCE_M[k] + float(np.interp(speed, *SWING_CLEARANCE_M, left=0.0))
+                if speed > SWING_CLEARANCE_M[0, 0] and p[2] < clear:
+                    out[k] = np.array([p[0], p[1], clear])
             if out[k] is None and p[2] < floor:         # never left in the floor: the leg folds
                 out[k] = np.array([p[0], p[1], PAW_STANCE_M[k]])
             elif out[k] is not None and out[k][2] < floor:
@@ -146,7 +162,7 @@ def lock_feet(motion: DogMotion, locker: FootLocker | None = None) -> DogMotion:
     state carried from the frames before (a motion given in pieces, t2f.transfer.post)."""
     if motion.contacts is None:
         return motion
-    fl = locker or FootLocker()
+    fl = locker or FootLocker(motion.fps)
     pos, rot = motion.positions.copy(), motion.rotations.copy()
     plans = [fl.plan(motion.positions[i, DOG.paws], motion.contacts[i]) for i in range(motion.n_frames)]
     for k, (end, chain) in enumerate(zip(DOG.paws, CHAINS)):

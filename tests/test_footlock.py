@@ -23,9 +23,12 @@ def test_skating_paws_are_pinned(fixture_cache):
     bl = np.linalg.norm(locked.positions[:, 1:] - locked.positions[:, DOG.parents[1:]], axis=-1)
     assert np.allclose(bl, DOG.bone_lengths()[1:], atol=1e-6)          # rigid: bones keep length
     assert np.allclose(locked.positions[:, DOG.root], skating.positions[:, DOG.root])   # root untouched
-    # no contacts -> unchanged
+    # no contacts -> nothing pinned: no paw held back, the swinging ones only kept off the floor
     free = DogMotion(pos, m.rotations, 60.0, np.zeros_like(m.contacts))
-    assert np.array_equal(lock_feet(free).positions, pos)
+    out = lock_feet(free).positions
+    assert np.array_equal(out[:, DOG.root], pos[:, DOG.root])
+    assert np.abs(out[:, list(DOG.paws), :2] - pos[:, list(DOG.paws), :2]).max() < 2e-3
+    assert (out[:, list(DOG.paws), 2] - pos[:, list(DOG.paws), 2]).min() > -1e-3
 
 
 def test_batched_legs_equal_frame_by_frame(fixture_cache):
@@ -104,3 +107,42 @@ def test_pinned_paws_never_leave_the_dog_hanging(fixture_cache):
     out = postprocess(runaway, smooth=False, footlock=True)
     low = out.positions[:, list(DOG.paws), 2].min(axis=1)
     assert low.max() <= max(real.max(), 0.03) + 1e-6
+
+
+def test_free_swinging_paws_clear_the_floor_as_mann_paws_do(fixture_cache):
+    """A paw that is not planted and moves fast is kept at least as high above its stance as
+    nine in ten MANN paws at that speed: SWING_CLEARANCE_M, derived here again from all the
+    MANN clips.  On a real trot lowered 1.5 cm into skimming (no contacts predicted) every fast
+    paw comes up to it (within the IK's few mm), a slow one is left where it is, and the paws slide less."""
+    from t2f.dogmotion import load_dog_bvh
+    from t2f.footlock import SWING_CLEARANCE_M
+    from t2f.ground import PAW_STANCE_M
+    from conftest import shared_path
+    h, v = [], []
+    for f in sorted(shared_path("data", "mann").glob("*.bvh")):
+        paws = load_dog_bvh(f).positions[:, list(DOG.paws)]
+        v.append((np.linalg.norm(np.diff(paws[..., :2], axis=0), axis=-1) * 60).ravel())
+        h.append((paws[1:, :, 2] - PAW_STANCE_M).ravel())
+    h, v = np.concatenate(h), np.concatenate(v)
+    edges = [0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0]
+    for (a, b), want in zip(zip(edges[:-1], edges[1:]), SWING_CLEARANCE_M[1, 1:]):
+        sel = (v >= a) & (v < b)
+        assert sel.sum() > 1000
+        assert abs(np.percentile(h[sel], 10) - want) < 1e-3, (a, b)
+
+    m = _skating_trot(0.0)
+    pos = m.positions.copy()
+    pos[..., 2] -= 0.015
+    low = DogMotion(pos, m.rotations.copy(), 60.0, np.zeros_like(m.contacts))
+    out = lock_feet(low)
+    paws, before = out.positions[:, list(DOG.paws)], pos[:, list(DOG.paws)]
+    speed = np.zeros(before.shape[:2])
+    speed[1:] = np.linalg.norm(np.diff(before[..., :2], axis=0), axis=-1) * 60
+    clear = PAW_STANCE_M + np.interp(speed, *SWING_CLEARANCE_M, left=0.0)
+    fast = speed > 1.0
+    assert fast.mean() > 0.1
+    short = (clear - paws[..., 2])[fast]                # by CCD IK: within a few mm
+    assert np.percentile(short, 90) < 2e-3 and short.max() < 6e-3
+    slow = (speed < 0.2) & (before[..., 2] > PAW_STANCE_M)
+    assert slow.any() and np.abs(paws[slow] - before[slow]).max() < 1e-9
+    assert foot_sliding(out) < 0.9 * foot_sliding(low)

@@ -5,7 +5,7 @@ import pytest
 from conftest import FIXTURES, shared_path
 from t2f.human import load_human
 from t2f.transfer.features import human_features
-from t2f.transfer.modes import AutoMode, auto_modes, mode_ranges, modes_for_clip, parse_mode_spec
+from t2f.transfer.modes import AutoMode, AutoThresholds, auto_modes, mode_ranges, modes_for_clip, parse_mode_spec
 from t2f.transfer.presets import JUMP, SIT, WALK, parse_preset
 
 
@@ -76,6 +76,33 @@ def test_auto_mode_no_late_jump_after_standing_up():
     assert not any(m.startswith("jump") for m in late)
     real = run(int(4.5 * fps))      # a take-off after the block
     assert any(m.startswith("jump") for m in real)
+
+
+def test_auto_mode_jumps_only_when_the_feet_leave_and_flight_is_ballistic():
+    """A jump needs both feet off the floor: the pelvis rising alone is standing tall (coming
+    up out of a lunge read 1.08-1.10 x standing with the feet down, and the dog leapt).  And a
+    jump is ballistic: "airborne" for many times the flight its height allows (a turn on the
+    spot seen from the side: both feet 0.05-0.14 m up for 1.3 s) ends the jump early, while a
+    real hop lands and holds as before."""
+    fps = 60
+
+    def run(rel, feet) -> list[str]:
+        am = AutoMode(fps=fps)
+        return [am.update(i, rel(i / fps), feet(i / fps), -0.4, 0.1) for i in range(int(5 * fps))]
+
+    def bump(t, a, b, top):                     # a smooth rise and fall between a and b seconds
+        return top * np.sin(np.pi * (t - a) / (b - a)) if a <= t < b else 0.0
+
+    tall = run(lambda t: 1.0 + bump(t, 1.0, 2.0, 0.12), lambda t: 0.0)
+    assert not any(m.startswith("jump") for m in tall)
+    hop = run(lambda t: 1.0 + bump(t, 1.0, 1.45, 0.2), lambda t: bump(t, 1.0, 1.45, 0.3))
+    jump = [i for i, m in enumerate(hop) if m.startswith("jump")]
+    assert jump and jump[0] / fps < 1.2 and jump[-1] / fps > 2.3        # lands, then holds 1 s
+    drift = run(lambda t: 1.0 + bump(t, 1.0, 2.4, 0.13), lambda t: bump(t, 1.0, 2.4, 0.14))
+    jump = [i for i, m in enumerate(drift) if m.startswith("jump")]
+    flight = 2 * np.sqrt(2 * 0.14 / 9.81)
+    assert jump and (jump[-1] - jump[0]) / fps < AutoThresholds().jump_ballistic_x * flight
+    assert all(not m.startswith("jump") for m in drift[jump[-1] + 1:])  # no second take-off
 
 
 def test_auto_modes_on_real_clips():

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from t2f.convention import FPS
+from t2f.ground import G_M_S2
 from t2f.transfer.features import HumanFeatures
 from t2f.transfer.presets import parse_preset
 
@@ -24,7 +25,9 @@ class AutoThresholds:
     sit_exit: float = 0.80
     jump_feet_enter_m: float = 0.10  # both feet this far above the floor
     jump_rise_enter: float = 1.08    # or pelvis this far above standing (ratio)
-    jump_feet_exit_m: float = 0.05
+    jump_feet_exit_m: float = 0.05   # both feet below this: landed.  A jump is recognised only
+                                     # with both feet above it: the pelvis rising alone is standing
+                                     # tall (out of a lunge, onto the toes, a person walking in)
     takeoff_rise: float = 1.02       # a jump took off after the last frame below this (and
                                      # feet below jump_feet_exit_m)
     jump_min_air_s: float = 0.2      # feet up this long (a running stride's flight is shorter)
@@ -38,6 +41,12 @@ class AutoThresholds:
                                      # brings the dog back down to walking height
     jump_max_s: float = 1.5          # airborne longer than this is not a jump: the person stands
                                      # on something (a bench, a bar) -> walk, until back down
+    jump_ballistic_x: float = 2.5    # ... and a jump ends (-> walk, until back down) once the feet
+                                     # stay up this many times longer than a ballistic flight of
+                                     # their height so far, 2 sqrt(2 h / g): a real jump lands in
+                                     # that time.  The real jumps of the tuning set (the BVH jumps,
+                                     # both tennis serves, the dance) stay up 0.3-1.9 x it: the
+                                     # tracker's feet settle slowly after a serve
     run_enter_m_s: float = 2.2
     run_exit_m_s: float = 1.8
     hand_enter_m: float = 0.05       # wrist above the shoulder line
@@ -73,6 +82,7 @@ class AutoMode:
         self.low_since: int | None = None
         self.last_seated = -10 ** 9
         self.elevated = False
+        self.air_top = 0.0          # the feet's highest since this airborne stretch began (m)
         self.grounded = -1          # last frame on the floor at standing height
         #: set by update() on the frame a jump is recognised: the take-off frame (read and
         #: cleared by the caller, which may relabel the frames in between)
@@ -91,7 +101,9 @@ class AutoMode:
             self.last_air = i
             self.air_since = i if self.air_since is None else self.air_since
         elif down:
-            self.air_since, self.elevated = None, False
+            self.air_since, self.elevated, self.air_top = None, False, 0.0
+        if self.air_since is not None:
+            self.air_top = max(self.air_top, feet_up)
         if feet_up < th.jump_feet_exit_m and rel_z < th.takeoff_rise:
             self.grounded = i
         air_s = 0.0 if self.air_since is None else (i - self.air_since + 1) / self.fps
@@ -102,11 +114,14 @@ class AutoMode:
         low_s = 0.0 if self.low_since is None else (i - self.low_since + 1) / self.fps
         if air_s > th.jump_max_s:
             self.elevated = True
+        if m == "jump" and air_s > th.jump_ballistic_x * 2 * np.sqrt(2 * max(self.air_top, 0.01) / G_M_S2):
+            self.elevated = True         # not ballistic: a tracking error (or standing on something)
         new = m
         if m == "jump":
             if self.elevated or (down and t - self.last_air / self.fps > th.jump_hold_s):
                 new = "walk"
-        elif up and not self.elevated and m in ("walk", "run") and air_s <= th.jump_enter_max_air_s and (
+        elif up and feet_up > th.jump_feet_exit_m and not self.elevated and m in ("walk", "run") and \
+                air_s <= th.jump_enter_max_air_s and (
                 rel_z > th.jump_rise_enter or (air_s >= th.jump_min_air_s and rel_z >= th.jump_min_rel_z)) and (
                 (i - self.last_seated) / self.fps > th.seated_block_s):
             new = "jump"
