@@ -45,7 +45,7 @@ class AutoThresholds:
                                      # stay up this many times longer than a ballistic flight of
                                      # their height so far, 2 sqrt(2 h / g): a real jump lands in
                                      # that time.  The real jumps of the tuning set (the BVH jumps,
-                                     # both tennis serves, the dance) stay up 0.3-1.9 x it: the
+                                     # both tennis serves, the dance) stay up 0.6-1.8 x it: the
                                      # tracker's feet settle slowly after a serve
     run_enter_m_s: float = 2.2
     run_exit_m_s: float = 1.8
