@@ -113,11 +113,12 @@ def test_free_swinging_paws_clear_the_floor_as_mann_paws_do(fixture_cache):
     """A paw that is not planted and moves fast is kept at least as high above its stance as
     nine in ten MANN paws at that speed: SWING_CLEARANCE_M, derived here again from all the
     MANN clips.  On a real trot lowered 1.5 cm into skimming (no contacts predicted) every fast
-    paw comes up to it (within the IK's few mm), a slow one is left where it is, and the paws slide less."""
+    paw comes up to it (within the IK's few mm), a slow one is left where it is, and the paws
+    slide less."""
+    from conftest import shared_path
     from t2f.dogmotion import load_dog_bvh
     from t2f.footlock import SWING_CLEARANCE_M
     from t2f.ground import PAW_STANCE_M
-    from conftest import shared_path
     h, v = [], []
     for f in sorted(shared_path("data", "mann").glob("*.bvh")):
         paws = load_dog_bvh(f).positions[:, list(DOG.paws)]

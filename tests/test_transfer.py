@@ -5,7 +5,8 @@ import pytest
 from conftest import FIXTURES, shared_path
 from t2f.human import load_human
 from t2f.transfer.features import human_features
-from t2f.transfer.modes import AutoMode, AutoThresholds, auto_modes, mode_ranges, modes_for_clip, parse_mode_spec
+from t2f.transfer.modes import (AutoMode, AutoThresholds, auto_modes, mode_ranges, modes_for_clip,
+                               parse_mode_spec)
 from t2f.transfer.presets import JUMP, SIT, WALK, parse_preset
 
 

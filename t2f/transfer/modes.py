@@ -114,7 +114,8 @@ class AutoMode:
         low_s = 0.0 if self.low_since is None else (i - self.low_since + 1) / self.fps
         if air_s > th.jump_max_s:
             self.elevated = True
-        if m == "jump" and air_s > th.jump_ballistic_x * 2 * np.sqrt(2 * max(self.air_top, 0.01) / G_M_S2):
+        flight_s = 2 * np.sqrt(2 * max(self.air_top, 0.01) / G_M_S2)   # a ballistic jump's air time
+        if m == "jump" and air_s > th.jump_ballistic_x * flight_s:
             self.elevated = True         # not ballistic: a tracking error (or standing on something)
         new = m
         if m == "jump":
