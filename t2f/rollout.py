@@ -138,7 +138,7 @@ class Rollout:
     def motion(self) -> DogMotion:
         if self._base:
             raise RuntimeError(f"the first {self._base} frames were let go (Rollout.forget)")
-        return DogMotion(np.concatenate(self.pos), np.concatenate(self.rot), FPS, np.concatenate(self.con))
+        return self.frames(0, self._n)
 
 
 def run(gen: Generator, driver: Driver, start: DogMotion, seed: int = 0,

@@ -236,8 +236,8 @@ def memory_section(d: Path) -> list[str]:
            "Peak resident memory (the kernel's, `ru_maxrss`) of whole commands on long inputs, built from the "
            "committed fixtures by `tests/memory_bench.py` (goal: <= 500 MB for 10 minutes and an hour):", "",
            "| input | command | peak MB | MB at a quarter / at the end | growth MB/min | wall s |", "|---|---|---|---|---|---|"]
-    for f in files:
-        r = json.loads(f.read_text())
+    runs = [json.loads(f.read_text()) for f in files]
+    for r in runs:
         for kind, what in (("retarget", "`t2f-retarget` a looped Bandai walk"),
                            ("session", "`t2f-live` replaying a looped recorded session")):
             m = r.get(kind)
@@ -245,7 +245,7 @@ def memory_section(d: Path) -> list[str]:
                 out.append(f"| {r['minutes']:g} min | {what} | **{m['peak_rss_mb']:.0f}** | {_f(m['rss_quarter_mb'], '.0f')} / "
                            f"{_f(m['rss_end_mb'], '.0f')} | {_f(m['growth_mb_per_min'], '.1f')} | {m['wall_s']:.0f} |")
     return out + ["", f"DDIM steps as run (memory does not depend on them; time does): "
-                  + ", ".join(f"{json.loads(f.read_text())['steps']}" for f in files) + ".", ""]
+                  + ", ".join(f"{r['steps']}" for r in runs) + ".", ""]
 
 
 def live_section(d: Path) -> list[str]:

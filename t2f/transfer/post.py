@@ -29,9 +29,11 @@ class _LockStream:
     """lock_feet piece by piece: the pins' state carries over (it looks only backwards)."""
 
     def __init__(self):
-        self.locker = FootLocker()
+        self.locker: FootLocker | None = None
 
     def push(self, m: DogMotion) -> DogMotion:
+        if self.locker is None:          # at the motion's rate, as lock_feet on the whole clip
+            self.locker = FootLocker(m.fps)
         return lock_feet(m, self.locker)
 
     def flush(self) -> None:

@@ -15,6 +15,7 @@ from t2f.features import NEW_FRAMES, WINDOW
 from t2f.generator import Generator
 from t2f.human import HumanMotion
 from t2f.metrics import SlidingMeter, foot_sliding, heading_error_deg, is_finite
+from t2f.rows import GrowingRows
 from t2f.skeleton import DOG
 from t2f.transfer.modes import mode_ranges
 from t2f.transfer.presets import Mode
@@ -26,35 +27,34 @@ class DogTrack:
     the paws' heights), gathered piece by piece: 8 numbers a frame where the motion has 324."""
 
     def __init__(self, capacity_frames: int = 1024):
-        self._a = np.zeros((max(capacity_frames, 1), 8))
-        self.n_frames = 0
+        self._rows = GrowingRows(8, capacity_frames)
         self.finite = True
 
+    @property
+    def n_frames(self) -> int:
+        return len(self._rows)
+
     def push(self, m: DogMotion) -> None:
-        f = m.n_frames
-        while self.n_frames + f > len(self._a):
-            self._a = np.concatenate([self._a, np.zeros_like(self._a)])
-        row = self._a[self.n_frames:self.n_frames + f]
+        row = self._rows.grow(m.n_frames)
         row[:, :3] = m.positions[:, DOG.root]
         row[:, 3] = root_heading(m.rotations[:, DOG.root])
         row[:, 4:] = m.positions[:, list(DOG.paws), 2]
         self.finite &= is_finite(m)
-        self.n_frames += f
 
     @property
     def root(self) -> np.ndarray:
         """(F, 3) root positions (m)."""
-        return self._a[:self.n_frames, :3]
+        return self._rows.view[:, :3]
 
     @property
     def heading(self) -> np.ndarray:
         """(F,) root heading (rad)."""
-        return self._a[:self.n_frames, 3]
+        return self._rows.view[:, 3]
 
     @property
     def paw_z(self) -> np.ndarray:
         """(F, 4) paw End Site heights (m), DOG.paws order."""
-        return self._a[:self.n_frames, 4:]
+        return self._rows.view[:, 4:]
 
 
 @dataclass

@@ -32,6 +32,7 @@ from t2f.generator import Generator, WindowRequest
 from t2f.metrics import SlidingMeter
 from t2f.rollout import POSES_FILE, Rollout, default_pose
 from t2f.rotations import axis_angle_matrix, yaw_matrix
+from t2f.rows import GrowingRows
 from t2f.skeleton import DOG
 from t2f.transfer.features import human_features
 from t2f.transfer.heights import inpaint_targets
@@ -155,33 +156,29 @@ class _Recent:
 
 
 class PathTrack:
-    """The dog's target xy per frame, (F, 2), in one growing array (not a list of arrays: an
-    hour is 216,000 frames)."""
+    """The dog's target xy per frame, (F, 2), in one growing array (t2f.rows)."""
 
     def __init__(self):
-        self._a = np.zeros((1024, 2))
-        self._n = 0
+        self._rows = GrowingRows(2)
 
     def __len__(self) -> int:
-        return self._n
+        return len(self._rows)
 
     def append(self, xy: np.ndarray) -> None:
-        if self._n == len(self._a):
-            self._a = np.concatenate([self._a, np.zeros_like(self._a)])
-        self._a[self._n] = xy
-        self._n += 1
+        self._rows.grow(1)[0] = xy
 
     def __getitem__(self, i):
         if isinstance(i, slice):
-            return self._a[:self._n][i]
+            return self._rows.view[i]
+        n = len(self._rows)
         if i < 0:
-            i += self._n
-        if not 0 <= i < self._n:
+            i += n
+        if not 0 <= i < n:
             raise IndexError(i)
-        return self._a[i]
+        return self._rows.view[i]
 
     def truncate(self, n: int) -> None:
-        self._n = min(self._n, n)
+        self._rows.truncate(n)
 
 
 class TransferStream:
