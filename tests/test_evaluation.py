@@ -139,6 +139,10 @@ def test_table_end_to_end_on_fixtures(tmp_path, tiny_ckpts, capsys):
     assert np.isfinite(ours["raw_foot_sliding_m_s"]) and ours["raw_foot_sliding_m_s"] >= 0
     md = (tmp_path / "t.md").read_text()
     assert "Ours (retarget)" in md and "raw network output" in md and "Ours (retarget)" in capsys.readouterr().out
+    # both retarget rows say what real dogs with their content would score
+    for r in res["rows"][2:]:
+        assert np.isfinite(r["content_floor"]["fid"]) and r["content_floor"]["fid"] >= 0
+    assert "content floor" in md
 
 
 def test_table_bad_input_is_a_one_line_error(tmp_path, capsys):
@@ -177,3 +181,33 @@ def test_results_page_sets_the_check_set_beside_the_tuning_set(tmp_path):
     assert "## The whole dog on seen and unseen input" in page
     assert "| FID ours / baseline |" in page and "human_check (untuned)" in page
     assert "videos + demo (`t2f-live`)" in page and "| walk_side_turnaround_indoor |" in page
+
+
+def test_content_floor_depends_on_what_the_dog_does_not_on_how_real_it_is(vae):
+    """The floor draws real windows to a set's mix of root speed and height: a set made
+    unnatural (played backwards) keeps its floor while its FID rises; a set of
+    walks has a higher floor than a set at rest (the reference is mostly dogs at rest)."""
+    from conftest import shared_path
+    from t2f.data.mann import load_dataset
+    from t2f.evaluation.fid import content_floor, window_content
+    ds = load_dataset(shared_path("data", "mann"), progress=False)
+    val = [ds.motion(ds.clip_names[i]) for i in ds.clip_indices("val")]
+    pool = [ds.motion(ds.clip_names[i]) for i in ds.clip_indices("train")][::3]
+    sc = FidScorer(vae, val)
+    some = pool[::3]
+    fl = content_floor(sc, pool, some)
+    assert fl["own_bin_fraction"] == 1.0 and len(fl["draws"]) == 5 and fl["windows"] == sc.features(some).shape[0]
+    # real clips score about their floor
+    real = sc.fid(some)[0]
+    assert abs(real - fl["fid"]) < 0.5 * fl["fid"]
+    # played backwards: the same speeds and heights, a dog no dog could be (it walks backwards)
+    rev = [DogMotion(m.positions[::-1].copy(), m.rotations[::-1].copy()) for m in some]
+    assert content_floor(sc, pool, rev)["fid"] == pytest.approx(fl["fid"], rel=0.1)
+    assert sc.fid(rev)[0] > real + 2.0
+    # content: windows moving faster than 0.6 m/s against windows slower than 0.15 m/s
+    k = np.concatenate([window_content(m) for m in pool])
+    f = sc.features(pool)
+    assert np.sum(k // 100 >= 3) > 100 and np.sum(k // 100 == 0) > 100
+    walk = frechet_distance(Gaussian.fit(f[k // 100 >= 3]), sc.ref)
+    rest = frechet_distance(Gaussian.fit(f[k // 100 == 0]), sc.ref)
+    assert walk > rest

@@ -83,13 +83,15 @@ def test_fid_folder_rows_gt_ratios_and_skips(dog_folder, tmp_path, fixture_cache
     assert ov["windows"] == sum(r["windows"] for r in d["rows"].values())
     assert ov["fid"] >= 0 and gt["fid"] is not None and gt["fid"] >= 0
     assert ov["x_gt"]["foot_sliding_m_s"] == pytest.approx(ov["foot_sliding_m_s"] / gt["foot_sliding_m_s"])
+    # what real dogs doing the same would score (t2f.evaluation.fid.content_floor)
+    assert ov["content_floor"]["windows"] == ov["windows"] and ov["content_floor"]["fid"] >= 0
     # broken and non-MANN files are skipped and counted; the short clip is named as too short
     assert sorted(s["clip"] for s in d["skipped"]["unreadable"]) == ["broken.bvh", "human.bvh"]
     assert d["skipped"]["too_short"] == [{"clip": "short.bvh", "frames": 20}]
     assert "broken.bvh" in cap.err and "not a MANN dog BVH" in cap.err and "32-frame window" in cap.err
     assert "Traceback" not in cap.err
     text = md.read_text()
-    assert text == cap.out
+    assert text == cap.out and "Content floor" in text
     assert "| GT validation |" in text and "**all 2 clips**" in text and "x)" in text
     assert all(p.name in text for p in DOG_CLIPS)
 

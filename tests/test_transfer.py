@@ -209,22 +209,25 @@ def test_stream_features_over_a_bounded_history(tiny_ckpts, monkeypatch):
 def test_shipped_model_standing_still_for_a_minute_then_off_the_ground():
     """The issue's robustness bar with the shipped checkpoints: a human standing still for a
     minute, then 5 s a metre above the floor (on something), then back: no NaN, no drift, the
-    root stays in a dog's range.  And a rollout may start from the sitting pose."""
+    root stays in a dog's range.  And a rollout may start from the sitting pose.  On the
+    commands' default runtime (ONNX Runtime where installed, as here; torch otherwise)."""
     from t2f.generator import Generator
     from t2f.human import HumanMotion
+    from t2f.runtime import resolve_runtime
     from t2f.skeleton import DOG
     from t2f.transfer.retarget import retarget
     h = load_human(FIXTURES / "human" / "bandai_walk_excerpt.bvh")
     still = np.repeat(h.positions[:1], 3600, axis=0)
     up = still[:300] + np.array([0.0, 0.0, 1.0])
     human = HumanMotion(np.concatenate([still, up, still[:300]]))
-    res = retarget(Generator.from_dir(), human, seed=0)
+    gen = Generator.from_dir(runtime=resolve_runtime(None)[0])
+    res = retarget(gen, human, seed=0)
     m = res.dog
     root = m.positions[:, DOG.root]
     assert m.n_frames == human.n_frames and np.isfinite(m.positions).all()
     assert np.linalg.norm(root[:, :2] - root[0, :2], axis=-1).max() < 0.5       # no drift (measured 0.03 m)
     assert 0.3 < np.median(root[:3600, 2]) < 0.55 and root[:, 2].max() < 1.5     # measured: 0.46, 1.23
-    sit = retarget(Generator.from_dir(), HumanMotion(still[:120]), seed=0, start="sit")
+    sit = retarget(gen, HumanMotion(still[:120]), seed=0, start="sit")
     assert sit.dog.positions[0, DOG.root, 2] < 0.25 and np.isfinite(sit.dog.positions).all()
 
 

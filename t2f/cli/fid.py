@@ -23,7 +23,10 @@ the median paw acceleration (m/s^2, a jitter readout), the floating figures (fra
 frames with no paw within 3 cm of the floor, longest such stretch; real dogs on flat ground:
 at most 3.3 %, 1.1 s), and each one's ratio to the ground truth (x GT).  The GT row: the
 validation clips' own sliding / acceleration / floating; its FID is the training clips'
-windows against the reference (as in Table 3; ~10 s, --no-gt-fid skips it).
+windows against the reference (as in Table 3; ~10 s, --no-gt-fid skips it), and the content
+floor: the FID of real training windows drawn to the scored clips' mix of root speed and root
+height (t2f.evaluation.fid.content_floor), what a perfectly natural dog doing the same would
+score (the reference is mostly dogs at rest, so walks score high however real).
 A folder is searched recursively for *.bvh; its unreadable or non-MANN files and clips
 shorter than one window (32 frames, 0.53 s) are skipped with a warning and counted; a file
 named on the command line that cannot be read or is too short is an error.  The MANN data load is cached
@@ -90,6 +93,12 @@ def fid_markdown(rows: dict, overall: dict, gt: dict, meta: dict) -> str:
         line(n, r)
     line(f"all {len(rows)} clips", overall, bold=True)
     line("GT validation", gt)
+    fl = overall.get("content_floor")
+    if fl:
+        lines += ["", f"Content floor: real MANN training windows drawn to these clips' mix of root speed and root "
+                  f"height score FID {fl['fid']:.2f}, what a perfectly natural dog doing the same would score "
+                  f"(the reference is mostly dogs at rest); these clips are "
+                  f"{overall['fid'] - fl['fid']:+.2f} above it."]
     lines += ["", "FID per clip: that clip's windows alone (noisy under ~64 windows); the pooled row is the "
               "number to compare.  GT FID: the MANN training clips against the validation reference"
               + (" (skipped: --no-gt-fid)" if gt.get("fid") is None else "") + ".  Floating: no paw within "
@@ -102,7 +111,7 @@ def cmd_fid(a) -> int:
     import torch
 
     from t2f.data.mann import load_dataset
-    from t2f.evaluation.fid import FidScorer, Gaussian, frechet_distance
+    from t2f.evaluation.fid import FidScorer, Gaussian, content_floor, frechet_distance
     from t2f.evaluation.vae import load_vae
     from t2f.features import WINDOW
     torch.set_num_threads(a.threads)
@@ -164,7 +173,9 @@ def cmd_fid(a) -> int:
     gt["windows"] = scorer.ref.n
     gt["fid"] = None
     if not a.no_gt_fid and train:
-        gt["fid"], gt["fid_windows"] = scorer.fid(ds.motion(n) for n in train)
+        real = [ds.motion(n) for n in train]
+        gt["fid"], gt["fid_windows"] = scorer.fid(real)
+        overall["content_floor"] = content_floor(scorer, real, motions.values())
     for r in (*rows.values(), overall):
         r["x_gt"] = _ratios(r, gt)
     if overall["windows"] < 64:

@@ -107,3 +107,59 @@ class FidScorer:
         """FID of the clips' windows against the reference, and the number of windows."""
         f = self.features(motions)
         return frechet_distance(Gaussian.fit(f), self.ref), int(f.shape[0])
+
+
+# -------------------------------------------------------------------------------------------
+# The content floor: how far real dog motion of the same content is from the reference.
+# The reference (MANN validation windows) is two thirds dogs at rest (root slower than
+# 0.3 m/s, most of them sitting or lying), so a set of walks scores a high FID however real
+# its walks are.  Real MANN training windows drawn to the scored set's own mix of root speed
+# and root height give the FID that content alone costs: what a perfectly natural generator
+# would score on those inputs.
+
+#: window root speed (m/s, start to end) and mean root height (m) bins of the content mix
+FLOOR_SPEED_EDGES_M_S = (0.15, 0.3, 0.6, 1.0, 1.5, 2.0, 3.0)
+FLOOR_HEIGHT_EDGES_M = (0.25, 0.38, 0.42, 0.44, 0.46, 0.48)
+
+
+def window_content(motion: DogMotion, stride: int = DEFAULT_STRIDE) -> np.ndarray:
+    """(N,) content bin of each window motion_windows cuts: root speed x root height."""
+    f = motion.n_frames
+    if f < WINDOW:
+        return np.zeros(0, dtype=np.int64)
+    starts = np.arange(0, f - WINDOW + 1, stride)
+    root = motion.positions[:, 0]
+    speed = np.linalg.norm(root[starts + WINDOW - 1, :2] - root[starts, :2], axis=-1) * motion.fps / (WINDOW - 1)
+    z = np.cumsum(np.r_[0.0, root[:, 2]])
+    height = (z[starts + WINDOW] - z[starts]) / WINDOW
+    return np.digitize(speed, FLOOR_SPEED_EDGES_M_S) * 100 + np.digitize(height, FLOOR_HEIGHT_EDGES_M)
+
+
+def content_floor(scorer: FidScorer, real: Iterable[DogMotion], motions: Iterable[DogMotion],
+                  repeats: int = 5, seed: int = 0) -> dict:
+    """FID of real windows (``real``: MANN training clips) drawn, with replacement, to the
+    content mix of ``motions``' windows; a bin no real window has takes its speed bin's.
+    Returns the median over ``repeats`` draws, the draws, and the share of windows that
+    found their own bin."""
+    real = list(real)
+    rf = scorer.features(real)
+    rk = np.concatenate([window_content(m, scorer.stride) for m in real])
+    mk = np.concatenate([window_content(m, scorer.stride) for m in motions])
+    if len(mk) < 2:
+        raise ValueError(f"{len(mk)} window: the content floor needs at least 2")
+    rng = np.random.default_rng(seed)
+    pools, own = {}, 0
+    for k in np.unique(mk):
+        pool = np.flatnonzero(rk == k)
+        n = int(np.sum(mk == k))
+        if len(pool):
+            own += n
+        else:
+            pool = np.flatnonzero(rk // 100 == k // 100)
+        pools[k] = (pool if len(pool) else np.arange(len(rk)), n)
+    draws = []
+    for _ in range(repeats):
+        idx = np.concatenate([rng.choice(p, n, replace=True) for p, n in pools.values()])
+        draws.append(frechet_distance(Gaussian.fit(rf[idx]), scorer.ref))
+    return {"fid": float(np.median(draws)), "draws": draws, "own_bin_fraction": own / len(mk),
+            "windows": int(len(mk))}

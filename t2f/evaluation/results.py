@@ -155,6 +155,13 @@ def dog_section(d: Path) -> list[str]:
             out += [f"| FID ours / baseline | {rh[3]:.2f} / {rh[4]:.2f} = **{rh[0]:.2f}** | {rc[3]:.2f} / {rc[4]:.2f} = **{rc[0]:.2f}** | <= 0.5 |",
                     f"| foot sliding ours / GT | {rh[1]:.2f}x | {rc[1]:.2f}x | <= 1.4x |",
                     f"| paw acceleration median ours / GT | {rh[2]:.2f}x | {rc[2]:.2f}x | <= 2x |"]
+            ms = [{x["name"]: x for x in t["rows"]} for t in (t_h, t_c)]
+            if all(m["ours_retarget"].get("content_floor") for m in ms):
+                cell = [f"{m['ours_retarget']['content_floor']['fid']:.2f} (ours / baseline at it: "
+                        f"{m['ours_retarget']['content_floor']['fid'] / m['baseline_retarget']['fid']:.2f})"
+                        for m in ms]
+                out.append(f"| content floor: FID of real MANN windows with ours' mix of speed and root height | "
+                           f"{cell[0]} | {cell[1]} | - |")
             if rh[5] is not None and rc[5] is not None:
                 out.append(f"| raw network output's sliding (no smoothing, pinning or grounding) | {rh[5]:.3f} m/s "
                            f"({rh[6]:.2f}x) | {rc[5]:.3f} m/s ({rc[6]:.2f}x) | - |")

@@ -94,6 +94,7 @@ def markdown(rows: list[dict], meta: dict) -> str:
         lines.append(f"- ours (retarget), the raw network output (no smoothing, paw pinning or grounding, as "
                      f"`--no-smooth --no-footlock`): foot sliding {raw:.3f} m/s "
                      f"({raw / max(gt['foot_sliding_m_s'], 1e-12):.2f}x GT)")
+    lines += floor_lines(rows)
     for k, v in meta.get("ratios", {}).items():
         what = "retarget FID, ours / baseline" if k.startswith("fid") else "foot sliding, ours retarget / GT"
         lines.append(f"- {what}: {v['value']:.2f} (goal <= {v['goal_max']}; paper "
@@ -104,6 +105,19 @@ def markdown(rows: list[dict], meta: dict) -> str:
                  f"{meta.get('vae_val', {}).get('joint_position_error_cm', float('nan')):.2f} cm; "
                  "FIDs use our VAE, so only ratios compare with the paper's")
     return "\n".join(lines) + "\n"
+
+
+def floor_lines(rows: list[dict]) -> list[str]:
+    """The content floor beside the FIDs (t2f.evaluation.fid.content_floor)."""
+    r = {x["name"]: x for x in rows}
+    ours, base = r.get("ours_retarget"), r.get("baseline_retarget")
+    if not (ours and base and ours.get("content_floor") and base.get("content_floor")):
+        return []
+    fo, fb = ours["content_floor"]["fid"], base["content_floor"]["fid"]
+    return [f"- content floor: real MANN training windows drawn to each retarget row's mix of root speed and "
+            f"root height score FID {fo:.2f} (ours' mix) and {fb:.2f} (the baseline's): what a perfectly natural "
+            f"dog doing the same would score.  Ours is {ours['fid'] - fo:+.2f} above its floor, the baseline "
+            f"{base['fid'] - fb:+.2f}; at its floor ours / baseline would be {fo / max(base['fid'], 1e-12):.2f}"]
 
 
 def plot_table(rows: list[dict], path: Path, note: str = "") -> None:
