@@ -53,6 +53,11 @@ JUMP_RISE_M = 0.1
 MAX_FLIGHT_S = 1.0
 #: frames over which a lowering fades in and out
 FADE_FRAMES = 6
+#: a flight lower than a jump is a gait's suspension only this fast (root, horizontal): in
+#: MANN (46 clips) the 7 throws slower than 1 m/s last 1-5 frames and rise under 1 cm, while
+#: 146 come from trots and gallops at 1-9 m/s.  A slow dog with no paw down that is not
+#: jumping (one lifting a paw, shifting its weight) hovers, and is put down
+SUSPENSION_MIN_M_S = 1.0
 
 
 @dataclass
@@ -73,15 +78,20 @@ def runs(off: np.ndarray) -> list[tuple[int, int]]:
 def flights(positions: np.ndarray, fps: float) -> list[Flight]:
     """The stretches of positions (F, 27, 3) with no paw End Site within FLIGHT_M of z = 0."""
     low = positions[:, list(DOG.paws), 2].min(axis=1)
-    root = positions[:, DOG.root, 2]
+    root = positions[:, DOG.root]
     out = []
     for a, b in runs(low > FLIGHT_M):
-        take_off = root[max(a - 1, 0)]
-        rise = float(root[a:b].max() - take_off)
+        take_off = root[max(a - 1, 0), 2]
+        rise = float(root[a:b, 2].max() - take_off)
         allowed = 2.0 * np.sqrt(2.0 * max(rise, 0.0) / G_M_S2) + SLACK_S
         # a flight that starts or ends with the clip cannot be judged from its ends: put down
         inside = a > 0 and b < len(low)
-        throw = (b - a) / fps <= allowed or (rise >= JUMP_RISE_M and (b - a) / fps <= MAX_FLIGHT_S)
+        seconds = (b - a) / fps
+        if rise >= JUMP_RISE_M:
+            throw = seconds <= max(allowed, MAX_FLIGHT_S)
+        else:
+            speed = float(np.linalg.norm(root[min(b, len(low) - 1), :2] - root[max(a - 1, 0), :2])) * fps / (b - a + 1)
+            throw = seconds <= allowed and speed >= SUSPENSION_MIN_M_S
         out.append(Flight(a, b, rise, bool(inside and throw)))
     return out
 

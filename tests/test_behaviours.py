@@ -1,7 +1,8 @@
 """Behaviours a real dog can do, with the shipped model and physics on (issue 17).
 
-Each test retargets a real human clip of ../shared/data/human (the tuning set) and looks at
-the whole dog: which paws are on the floor, how long it is in the air, where its root is.
+Each test retargets a real human clip of ../shared/data/human (the tuning set), or a public
+one committed as a fixture, and looks at the whole dog: which paws are on the floor, how long
+it is in the air, where its root is.
 """
 from __future__ import annotations
 
@@ -42,6 +43,20 @@ def test_one_hand_up_lifts_that_paw_on_three_planted_ones(gen):
     assert z[up, FRONT_R].max() <= 0.25
     # the other three carry the dog: hind paws on the floor, nothing hovers
     assert np.median(z[up][:, [HIND_L, HIND_R]]) <= 0.03
+    assert floating(res.dog)["fraction"] <= 0.05 and airborne(res.dog)["ok"]
+
+
+def test_the_left_hand_of_another_performer_lifts_the_left_paw_without_a_hop(gen):
+    """A Bandai clip that is not in ../shared (the left hand raised, "active" style, 1.2 s): the
+    left front paw lifts and the dog does not hop as it does (it did: 0.13 s with no paw down,
+    the other front paw 6 cm up, until slow flights lower than a jump were put down)."""
+    res = _retarget(gen, FIXTURES / "human" / "bandai_raise_left_hand_active.bvh")
+    z = _paws(res)
+    up = np.array([m.has("puppeteer") for m in res.stream.modes[:len(z)]])
+    assert up.sum() > 30
+    assert 0.10 <= z[up, FRONT_L].max() <= 0.25
+    assert np.median(z[up, FRONT_L] - z[up, FRONT_R]) >= 0.05
+    assert np.median(z[up][:, [HIND_L, HIND_R]]) <= 0.03 and z[up, FRONT_R].max() <= 0.04
     assert floating(res.dog)["fraction"] <= 0.05 and airborne(res.dog)["ok"]
 
 

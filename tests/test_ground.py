@@ -96,3 +96,29 @@ def test_reach_caps_speed_and_backing_up():
     # the cap follows the heading: facing -x, "behind" is +x
     got = capped_target(cur, np.array([0.6, 0.0]), np.pi, t)
     assert got[0] == pytest.approx(MAX_BACKWARD_M_S * t)
+
+
+def test_a_slow_low_hop_is_put_down_and_a_gait_s_suspension_is_thrown(real):
+    """No paw down for 0.13 s with a 3 cm rise: a throw while trotting at 2 m/s, a hover at
+    the real clip's pace (the dog that lifted a paw and hopped, t2f.ground.SUSPENSION_MIN_M_S)."""
+    from t2f.ground import SUSPENSION_MIN_M_S
+    n, fps = real.n_frames, real.fps
+    a, b = 90, 98
+    lift = np.zeros(n)
+    k = np.arange(a - 3, b + 3)
+    lift[k] = 0.06 * np.sin(np.pi * (k - (a - 3)) / (b - a + 5))
+    hop = _lifted(real, lift)
+    root = hop.positions[:, DOG.root, :2]
+    assert np.linalg.norm(root[b] - root[a - 1]) * fps / (b - a + 1) < SUSPENSION_MIN_M_S
+    [f] = [f for f in flights(hop.positions, fps) if f.start <= a + 3 < f.stop]
+    assert 0.02 < f.rise_m < 0.1 and not f.ballistic
+    out = ground(hop)
+    assert floating(out.slice(a - 10, b + 10))["fraction"] == 0.0
+    # the same hop carried along at 2 m/s: a trot's suspension, thrown at g
+    pos = hop.positions.copy()
+    pos[..., 0] += (2.0 * np.arange(n) / fps)[:, None]
+    fast = DogMotion(pos, hop.rotations.copy(), fps, None)
+    [f] = [f for f in flights(fast.positions, fps) if f.start <= a + 3 < f.stop]
+    assert f.ballistic
+    z = centre_of_mass(ground(fast).positions)[f.start:f.stop, 2]
+    np.testing.assert_allclose(np.diff(z, 2) * fps ** 2, -G_M_S2, atol=1e-6)
