@@ -189,24 +189,24 @@ def test_content_floor_depends_on_what_the_dog_does_not_on_how_real_it_is(vae):
     walks has a higher floor than a set at rest (the reference is mostly dogs at rest)."""
     from conftest import shared_path
     from t2f.data.mann import load_dataset
-    from t2f.evaluation.fid import content_floor, window_content
+    from t2f.evaluation.fid import ContentFloor
     ds = load_dataset(shared_path("data", "mann"), progress=False)
     val = [ds.motion(ds.clip_names[i]) for i in ds.clip_indices("val")]
     pool = [ds.motion(ds.clip_names[i]) for i in ds.clip_indices("train")][::3]
     sc = FidScorer(vae, val)
+    floor = ContentFloor(sc, pool)
     some = pool[::3]
-    fl = content_floor(sc, pool, some)
+    fl = floor.of(some)
     assert fl["own_bin_fraction"] == 1.0 and len(fl["draws"]) == 5 and fl["windows"] == sc.features(some).shape[0]
     # real clips score about their floor
     real = sc.fid(some)[0]
     assert abs(real - fl["fid"]) < 0.5 * fl["fid"]
     # played backwards: the same speeds and heights, a dog no dog could be (it walks backwards)
     rev = [DogMotion(m.positions[::-1].copy(), m.rotations[::-1].copy()) for m in some]
-    assert content_floor(sc, pool, rev)["fid"] == pytest.approx(fl["fid"], rel=0.1)
+    assert floor.of(rev)["fid"] == pytest.approx(fl["fid"], rel=0.1)
     assert sc.fid(rev)[0] > real + 2.0
     # content: windows moving faster than 0.6 m/s against windows slower than 0.15 m/s
-    k = np.concatenate([window_content(m) for m in pool])
-    f = sc.features(pool)
+    k, f = floor.bins, floor.features
     assert np.sum(k // 100 >= 3) > 100 and np.sum(k // 100 == 0) > 100
     walk = frechet_distance(Gaussian.fit(f[k // 100 >= 3]), sc.ref)
     rest = frechet_distance(Gaussian.fit(f[k // 100 == 0]), sc.ref)

@@ -83,7 +83,7 @@ def test_fid_folder_rows_gt_ratios_and_skips(dog_folder, tmp_path, fixture_cache
     assert ov["windows"] == sum(r["windows"] for r in d["rows"].values())
     assert ov["fid"] >= 0 and gt["fid"] is not None and gt["fid"] >= 0
     assert ov["x_gt"]["foot_sliding_m_s"] == pytest.approx(ov["foot_sliding_m_s"] / gt["foot_sliding_m_s"])
-    # what real dogs doing the same would score (t2f.evaluation.fid.content_floor)
+    # what real dogs doing the same would score (t2f.evaluation.fid.ContentFloor)
     assert ov["content_floor"]["windows"] == ov["windows"] and ov["content_floor"]["fid"] >= 0
     # broken and non-MANN files are skipped and counted; the short clip is named as too short
     assert sorted(s["clip"] for s in d["skipped"]["unreadable"]) == ["broken.bvh", "human.bvh"]

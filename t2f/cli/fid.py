@@ -25,7 +25,7 @@ at most 3.3 %, 1.1 s), and each one's ratio to the ground truth (x GT).  The GT 
 validation clips' own sliding / acceleration / floating; its FID is the training clips'
 windows against the reference (as in Table 3; ~10 s, --no-gt-fid skips it), and the content
 floor: the FID of real training windows drawn to the scored clips' mix of root speed and root
-height (t2f.evaluation.fid.content_floor), what a perfectly natural dog doing the same would
+height (t2f.evaluation.fid.ContentFloor), what a perfectly natural dog doing the same would
 score (the reference is mostly dogs at rest, so walks score high however real).
 A folder is searched recursively for *.bvh; its unreadable or non-MANN files and clips
 shorter than one window (32 frames, 0.53 s) are skipped with a warning and counted; a file
@@ -111,7 +111,7 @@ def cmd_fid(a) -> int:
     import torch
 
     from t2f.data.mann import load_dataset
-    from t2f.evaluation.fid import FidScorer, Gaussian, content_floor, frechet_distance
+    from t2f.evaluation.fid import ContentFloor, FidScorer, Gaussian, frechet_distance
     from t2f.evaluation.vae import load_vae
     from t2f.features import WINDOW
     torch.set_num_threads(a.threads)
@@ -173,9 +173,10 @@ def cmd_fid(a) -> int:
     gt["windows"] = scorer.ref.n
     gt["fid"] = None
     if not a.no_gt_fid and train:
-        real = [ds.motion(n) for n in train]
-        gt["fid"], gt["fid_windows"] = scorer.fid(real)
-        overall["content_floor"] = content_floor(scorer, real, motions.values())
+        floor = ContentFloor(scorer, (ds.motion(n) for n in train))
+        gt["fid"] = frechet_distance(Gaussian.fit(floor.features), scorer.ref)
+        gt["fid_windows"] = int(floor.features.shape[0])
+        overall["content_floor"] = floor.of(motions.values())
     for r in (*rows.values(), overall):
         r["x_gt"] = _ratios(r, gt)
     if overall["windows"] < 64:

@@ -16,7 +16,7 @@ Rows (gamma = 1 for every retarget row, as in the paper's comparison):
   ours_retarget      t2f.transfer.retarget(gen, human, gamma=1) on the human clips
 FID: the motion VAE's encoder means (t2f/checkpoints/motion_vae.pt) of 32-frame windows cut
 every 8 frames, against the validation ground-truth windows (the reference).  Both retarget
-rows add their content floor (t2f.evaluation.fid.content_floor): the FID of real MANN
+rows add their content floor (t2f.evaluation.fid.ContentFloor): the FID of real MANN
 training windows drawn to that row's mix of root speed and root height, i.e. what a perfectly
 natural dog doing the same things would score (the reference is mostly dogs at rest).
 Foot sliding: t2f.metrics.foot_sliding per clip, averaged over clips weighted by their frames.
@@ -47,7 +47,7 @@ def cmd_table(a) -> int:
 
     from t2f.bvh import BvhError
     from t2f.data.mann import load_dataset
-    from t2f.evaluation.fid import FidScorer, Gaussian, content_floor, frechet_distance
+    from t2f.evaluation.fid import ContentFloor, FidScorer, Gaussian, frechet_distance
     from t2f.evaluation.motion_matching import MotionMatcher
     from t2f.evaluation.reconstruct import reconstruct_clip
     from t2f.evaluation.vae import load_vae
@@ -102,8 +102,7 @@ def cmd_table(a) -> int:
     t0 = time.perf_counter()
     try:
         from t2f.metrics import foot_sliding
-        train_motions = [ds.motion(n) for n in train]
-        gt_row = row_of("gt_validation", scorer, dict(zip(train, train_motions)), 0.0)
+        gt_row = row_of("gt_validation", scorer, {n: ds.motion(n) for n in train}, 0.0)
         vfs = {n: ds.motion(n) for n in val}
         gt_row["train_foot_sliding_m_s"] = gt_row["foot_sliding_m_s"]
         gt_row["foot_sliding_m_s"] = frame_weighted_sliding(vfs)
@@ -116,10 +115,11 @@ def cmd_table(a) -> int:
         rows.append(gt_row)
         save()
         t = time.perf_counter()
+        floor = ContentFloor(scorer, (ds.motion(n) for n in train))
         mm = MotionMatcher.from_dataset(ds, "train")
         base = {k: mm.animate(h) for k, h in tqdm(humans.items(), desc="baseline (motion matching)", unit="clip")}
         rows.append(row_of("baseline_retarget", scorer, base, time.perf_counter() - t,
-                           content_floor=content_floor(scorer, train_motions, base.values(), seed=a.seed)))
+                           content_floor=floor.of(base.values(), seed=a.seed)))
         save()
         t = time.perf_counter()
         rec = {}
@@ -134,7 +134,7 @@ def cmd_table(a) -> int:
         raw = {k: r.stream.motion(post=False) for k, r in res.items()}
         rows.append(row_of("ours_retarget", scorer, ours, time.perf_counter() - t,
                            raw_foot_sliding_m_s=frame_weighted_sliding(raw),
-                           content_floor=content_floor(scorer, train_motions, ours.values(), seed=a.seed)))
+                           content_floor=floor.of(ours.values(), seed=a.seed)))
     except KeyboardInterrupt:
         save()
         print(f"{PROG} table: interrupted; {len(rows)} rows written" + (f" to {a.json}" if a.json else ""), file=sys.stderr)

@@ -22,15 +22,19 @@ from t2f.features import WINDOW, pack, to_window, window_frame
 DEFAULT_STRIDE = 8
 
 
+def window_starts(n_frames: int, stride: int = DEFAULT_STRIDE) -> np.ndarray:
+    """First frame of each window a clip of ``n_frames`` is cut into (none if shorter)."""
+    return np.arange(0, n_frames - WINDOW + 1, stride)
+
+
 def motion_windows(motion: DogMotion, stride: int = DEFAULT_STRIDE) -> torch.Tensor:
     """(F, J, ...) clip -> (N, 32, 243) float32 windows in their own window frame.  A clip
     shorter than a window gives none."""
     if stride < 1:
         raise ValueError(f"stride must be >= 1; got {stride}")
-    f = motion.n_frames
-    if f < WINDOW:
+    if motion.n_frames < WINDOW:
         return torch.zeros(0, WINDOW, MOTION_CH)
-    starts = np.arange(0, f - WINDOW + 1, stride)
+    starts = window_starts(motion.n_frames, stride)
     idx = torch.from_numpy(starts[:, None] + np.arange(WINDOW)[None])       # (N, T)
     pos = torch.as_tensor(motion.positions, dtype=torch.float32)[idx]       # (N, T, J, 3)
     rot = torch.as_tensor(motion.rotations, dtype=torch.float32)[idx]       # (N, T, J, 3, 3)
@@ -124,10 +128,7 @@ FLOOR_HEIGHT_EDGES_M = (0.25, 0.38, 0.42, 0.44, 0.46, 0.48)
 
 def window_content(motion: DogMotion, stride: int = DEFAULT_STRIDE) -> np.ndarray:
     """(N,) content bin of each window motion_windows cuts: root speed x root height."""
-    f = motion.n_frames
-    if f < WINDOW:
-        return np.zeros(0, dtype=np.int64)
-    starts = np.arange(0, f - WINDOW + 1, stride)
+    starts = window_starts(motion.n_frames, stride)
     root = motion.positions[:, 0]
     speed = np.linalg.norm(root[starts + WINDOW - 1, :2] - root[starts, :2], axis=-1) * motion.fps / (WINDOW - 1)
     z = np.cumsum(np.r_[0.0, root[:, 2]])
@@ -135,31 +136,37 @@ def window_content(motion: DogMotion, stride: int = DEFAULT_STRIDE) -> np.ndarra
     return np.digitize(speed, FLOOR_SPEED_EDGES_M_S) * 100 + np.digitize(height, FLOOR_HEIGHT_EDGES_M)
 
 
-def content_floor(scorer: FidScorer, real: Iterable[DogMotion], motions: Iterable[DogMotion],
-                  repeats: int = 5, seed: int = 0) -> dict:
-    """FID of real windows (``real``: MANN training clips) drawn, with replacement, to the
-    content mix of ``motions``' windows; a bin no real window has takes its speed bin's.
-    Returns the median over ``repeats`` draws, the draws, and the share of windows that
-    found their own bin."""
-    real = list(real)
-    rf = scorer.features(real)
-    rk = np.concatenate([window_content(m, scorer.stride) for m in real])
-    mk = np.concatenate([window_content(m, scorer.stride) for m in motions])
-    if len(mk) < 2:
-        raise ValueError(f"{len(mk)} window: the content floor needs at least 2")
-    rng = np.random.default_rng(seed)
-    pools, own = {}, 0
-    for k in np.unique(mk):
-        pool = np.flatnonzero(rk == k)
-        n = int(np.sum(mk == k))
-        if len(pool):
-            own += n
-        else:
-            pool = np.flatnonzero(rk // 100 == k // 100)
-        pools[k] = (pool if len(pool) else np.arange(len(rk)), n)
-    draws = []
-    for _ in range(repeats):
-        idx = np.concatenate([rng.choice(p, n, replace=True) for p, n in pools.values()])
-        draws.append(frechet_distance(Gaussian.fit(rf[idx]), scorer.ref))
-    return {"fid": float(np.median(draws)), "draws": draws, "own_bin_fraction": own / len(mk),
-            "windows": int(len(mk))}
+class ContentFloor:
+    """Real windows (MANN training clips) encoded once, to be drawn to any set's content mix:
+    ``of(motions)`` is the FID of real windows drawn, with replacement, to the mix of
+    ``motions``' windows (a bin no real window has takes its speed bin's).  ``features`` also
+    give the real clips' own FID against the reference (the GT row), with no second pass."""
+
+    def __init__(self, scorer: FidScorer, real: Iterable[DogMotion]):
+        real = list(real)
+        self.scorer = scorer
+        self.features = scorer.features(real)
+        self.bins = np.concatenate([window_content(m, scorer.stride) for m in real])
+
+    def of(self, motions: Iterable[DogMotion], repeats: int = 5, seed: int = 0) -> dict:
+        """The median FID over ``repeats`` draws, the draws, and the share of windows that
+        found their own bin."""
+        mk = np.concatenate([window_content(m, self.scorer.stride) for m in motions])
+        if len(mk) < 2:
+            raise ValueError(f"{len(mk)} window: the content floor needs at least 2")
+        rng = np.random.default_rng(seed)
+        pools, own = [], 0
+        for k in np.unique(mk):
+            pool = np.flatnonzero(self.bins == k)
+            n = int(np.sum(mk == k))
+            if len(pool):
+                own += n
+            else:
+                pool = np.flatnonzero(self.bins // 100 == k // 100)
+            pools.append((pool if len(pool) else np.arange(len(self.bins)), n))
+        draws = []
+        for _ in range(repeats):
+            idx = np.concatenate([rng.choice(p, n, replace=True) for p, n in pools])
+            draws.append(frechet_distance(Gaussian.fit(self.features[idx]), self.scorer.ref))
+        return {"fid": float(np.median(draws)), "draws": draws, "own_bin_fraction": own / len(mk),
+                "windows": int(len(mk))}

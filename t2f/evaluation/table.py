@@ -108,7 +108,7 @@ def markdown(rows: list[dict], meta: dict) -> str:
 
 
 def floor_lines(rows: list[dict]) -> list[str]:
-    """The content floor beside the FIDs (t2f.evaluation.fid.content_floor)."""
+    """The content floor beside the FIDs (t2f.evaluation.fid.ContentFloor)."""
     r = {x["name"]: x for x in rows}
     ours, base = r.get("ours_retarget"), r.get("baseline_retarget")
     if not (ours and base and ours.get("content_floor") and base.get("content_floor")):
