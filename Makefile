@@ -25,8 +25,11 @@ $(STAMP): pyproject.toml constraints.txt
 	$(BIN)/python -m pip install -q -c constraints.txt -e '.[test]'
 	touch $(STAMP)
 
+# one pytest worker per core (each test file stays on one worker, so its module fixtures are
+# built once); JOBS=1 runs the suite in one process
+JOBS ?= 2
 test: install
-	$(BIN)/python -m pytest -q -p no:cacheprovider tests
+	$(BIN)/python -m pytest -q -p no:cacheprovider $(if $(filter-out 1,$(JOBS)),-n $(JOBS) --dist loadfile) tests
 
 # the main job on an embedded default: replay the committed tennis session (serve, jump,
 # walk) through the whole pipeline -> dog BVH, preview video, stats JSON

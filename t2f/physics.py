@@ -306,16 +306,24 @@ class PhysicsGuide:
             self._tgt = Target(self.target.z_m.clone(), self.target.mask.clone())
         return self._tgt
 
-    def _loss(self, x: torch.Tensor) -> torch.Tensor:
+    def _loss(self, x: torch.Tensor, copies: int = 1) -> torch.Tensor:
+        """(copies * B,) the penalty of ``x`` (copies * B, T, 247): ``copies`` candidates of the
+        window's B samples, stacked candidate-major."""
         paws, root, com = key_points(x, self.norm)
         con = x[..., CONTACT_SLICE] * 0.5 + 0.5                   # the {-1, 1} contact normaliser
-        return total(penalties(paws, root, com, con, self.flight_ok, self.cfg, self._autograd_target()),
-                     self.cfg)                                     # (B,)
+        flight_ok, tgt = self.flight_ok, self._autograd_target()
+        if copies > 1:
+            flight_ok = flight_ok.repeat(copies, 1)
+            tgt = None if tgt is None else Target(tgt.z_m.repeat(copies, 1, 1), tgt.mask.repeat(copies, 1, 1))
+        return total(penalties(paws, root, com, con, flight_ok, self.cfg, tgt), self.cfg)
 
     def _step(self, x0_hat: torch.Tensor) -> torch.Tensor:
         """One Polyak step, backtracked: FK is far from linear in the 6D rotations, and a full
         step can raise the penalty it was sized to remove (measured: 11 -> 35 on a paw lift), so
-        the step is halved until the penalty drops, or none is taken."""
+        the step is halved until the penalty drops, or none is taken.  The full step and its
+        ``backtracks`` halvings are scored in one batch (tensor ops of this size cost their
+        overhead, not their arithmetic: one batch of 5 is ~1.3 evaluations' time, where the
+        halvings one by one averaged 2.5), and the largest that lowers the penalty is taken."""
         with torch.inference_mode(False), torch.enable_grad():
             x = x0_hat.clone().requires_grad_(True)
             loss = self._loss(x)
@@ -328,15 +336,17 @@ class PhysicsGuide:
         delta = -alpha[:, None, None] * g
         big = delta.abs().amax((1, 2), keepdim=True)      # scaled as a whole: the step stays smooth
         delta = delta * (self.cfg.max_delta / big.clamp_min(self.cfg.max_delta))
-        for _ in range(self.cfg.backtracks + 1):
-            out = x0_hat + delta
-            if bool((self._loss(out) < loss).all()):
-                break
-            delta = delta * 0.5
-        else:
+        k = int(self.cfg.backtracks) + 1
+        halvings = 0.5 ** torch.arange(k, dtype=delta.dtype)          # exact: powers of two
+        cands = x0_hat[None] + halvings[:, None, None, None] * delta[None]     # (k, B, T, C)
+        b = x0_hat.shape[0]
+        better = (self._loss(cands.flatten(0, 1), copies=k).view(k, b) < loss).all(1)
+        if not bool(better.any()):
             return x0_hat
+        out = cands[int(better.to(torch.uint8).argmax())]
         # keep the joint-position channels with the pose the rotations now give
-        dp = (joint_positions(out, self.norm)[0] - joint_positions(x0_hat, self.norm)[0]).flatten(-2)
+        both = joint_positions(torch.cat([out, x0_hat]), self.norm)[0]
+        dp = (both[:b] - both[b:]).flatten(-2)
         out[..., _POS_IDX] = out[..., _POS_IDX] + dp[..., 3:] / self.norm.std[_POS_IDX]
         return out
 

@@ -3,12 +3,17 @@
 Why a second runtime: a window is 2 x 25 network evaluations at batch 1, and on one CPU thread
 each evaluation is mostly per-operator overhead.  ONNX Runtime fuses the graph and runs it
 ~1.5x faster (issue 13: stage 1 1.50 -> 1.01 ms, stage 2 2.87 -> 1.83 ms; outputs agree to
-~2e-6, tests/test_runtime.py holds them to 1e-4).  torch stays the reference: every test of
+~2e-6, tests/test_runtime.py holds them to 1e-4).  Taking the timestep's work out of the graph
+and writing Mish without Softplus (below) made a whole window another ~18 % faster (issue 17:
+10 interleaved rounds of Generator.window, 163 -> 144 ms median on the 2-core CPU; positions
+agree with the previous graph's to 5e-7 m).  torch stays the reference: every test of
 the generator's numbers runs on it, and ``--runtime torch`` gives it back.
 
-What is exported is ``TemporalUNet.forward(x_t, t, prepared=...)``: the sample's part of the
-input convolution is a constant of the graph, the condition features (``prepare``, once a
-window) an input, so the sampler's calls are the same in both runtimes.  The physics guidance
+What is exported is ``TemporalUNet.forward(x_t, prepared=..., films=...)``: the sample's part
+of the input convolution is a constant of the graph, the condition features (``prepare``, once
+a window) an input, and so is what the timestep does to each block (``films``, computed once
+per step value: the 25 timesteps of a sampler are always the same), so the sampler's calls
+are the same in both runtimes.  The physics guidance
 (t2f.physics) differentiates only through the forward kinematics of the x0 estimate, never
 through the network, so no evaluation needs torch's autograd.
 
@@ -48,7 +53,7 @@ RUNTIMES = ("onnx", "torch")
 #: ONNX opset of the exported graphs (Mish is an operator from 18 on)
 OPSET = 18
 #: bump when the exported graph changes, so old cache entries are not reused
-EXPORT_VERSION = 1
+EXPORT_VERSION = 2
 
 Denoiser = Callable[["torch.Tensor", "torch.Tensor"], "torch.Tensor"]
 
@@ -115,20 +120,49 @@ class TorchRunner:
         return lambda x, t: net(x.to(dev), t.to(dev), prepared=prepared).to(x.device)
 
 
-def _prepared_module(net: TemporalUNet) -> torch.nn.Module:
-    """``net.forward(x_t, t, prepared)`` as a module of plain inputs: the sample's part of the
-    input convolution is held as a constant, the condition features are an input."""
+def exp_mish(x: torch.Tensor) -> torch.Tensor:
+    """Mish written as x * n / (n + 2) with n = e^x (e^x + 2), which is x * tanh(softplus(x))
+    exactly (agrees to float rounding, ~1e-7); ONNX Runtime's Softplus is the slowest
+    elementwise kernel of the graph (12 % of stage 2's time), its Exp is not.  x is clamped at
+    20 before the exponent, where n / (n + 2) is already 1 in float32."""
     import torch
+    e = torch.exp(torch.clamp(x, max=20.0))
+    n = e * (e + 2)
+    return x * (n / (n + 2))
+
+
+def _prepared_module(net: TemporalUNet) -> torch.nn.Module:
+    """``net.forward(x_t, prepared=..., films=...)`` as a module of plain inputs: the sample's
+    part of the input convolution is held as a constant; the condition features and each
+    block's (1 + scale, shift) of the timestep (``TemporalUNet.films``) are inputs, so the
+    timestep MLP and the blocks' FiLM layers run once per step value, not once per
+    evaluation.  Its Mish is :func:`exp_mish`; ``net`` itself is not changed."""
+    import copy
+
+    import torch
+    twin = copy.deepcopy(net).eval()
+
+    class Act(torch.nn.Module):
+        def forward(self, x):
+            return exp_mish(x)
+    for blk in twin.blocks():
+        blk.act = Act()
 
     class Prepared(torch.nn.Module):
         def __init__(self):
             super().__init__()
-            self.net = net
-            self.register_buffer("wx", net.inp.weight[:, : net.cfg.x_ch].detach().clone().contiguous())
+            self.net = twin
+            self.register_buffer("wx", twin.inp.weight[:, : twin.cfg.x_ch].detach().clone().contiguous())
 
-        def forward(self, x_t: torch.Tensor, t: torch.Tensor, cfeat: torch.Tensor) -> torch.Tensor:
-            return self.net(x_t, t, prepared=(self.wx, cfeat))
+        def forward(self, x_t: torch.Tensor, cfeat: torch.Tensor, *films: torch.Tensor) -> torch.Tensor:
+            pairs = [(films[i], films[i + 1]) for i in range(0, len(films), 2)]
+            return self.net(x_t, None, prepared=(self.wx, cfeat), films=pairs)
     return Prepared().eval()
+
+
+def film_names(net: TemporalUNet) -> list[str]:
+    """The graph's timestep inputs: ``scale<k>`` (1 + scale) and ``shift<k>`` of block k."""
+    return [f"{kind}{k}" for k in range(len(net.blocks())) for kind in ("scale", "shift")]
 
 
 def cache_dir() -> Path:
@@ -157,16 +191,18 @@ def export_onnx(net: TemporalUNet, path: Path, frames: int = 32) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     mod = _prepared_module(net)
     x = torch.zeros(1, frames, net.cfg.x_ch)
-    t = torch.full((1,), 500, dtype=torch.long)
     cfeat = torch.zeros(1, net.cfg.width, frames)
+    with torch.no_grad():
+        films = [f for pair in net.films(torch.full((1,), 500, dtype=torch.long)) for f in pair]
+    names = film_names(net)
     fd, tmp = tempfile.mkstemp(suffix=".onnx.tmp", dir=path.parent)
     os.close(fd)
     try:
         with torch.no_grad(), warnings.catch_warnings():
             warnings.simplefilter("ignore")        # the exporter's notes on its legacy path
-            torch.onnx.export(mod, (x, t, cfeat), tmp, dynamo=False, opset_version=OPSET,
-                              input_names=["x_t", "t", "cfeat"], output_names=["x0"],
-                              dynamic_axes={"x_t": {0: "b"}, "t": {0: "b"}, "cfeat": {0: "b"}, "x0": {0: "b"}})
+            torch.onnx.export(mod, (x, cfeat, *films), tmp, dynamo=False, opset_version=OPSET,
+                              input_names=["x_t", "cfeat", *names], output_names=["x0"],
+                              dynamic_axes={k: {0: "b"} for k in ("x_t", "cfeat", *names, "x0")})
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
@@ -192,19 +228,31 @@ class OnnxRunner:
         so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
         so.log_severity_level = 3
         self.session = ort.InferenceSession(str(self.path), so, providers=["CPUExecutionProvider"])
+        self._names = film_names(net)
+        self._films: dict[tuple[int, ...], dict[str, np.ndarray]] = {}   # by timesteps
+
+    def films(self, t: torch.Tensor) -> dict[str, np.ndarray]:
+        """The graph's timestep inputs for the timesteps ``t`` (B,), computed once per value."""
+        key = tuple(int(v) for v in t.reshape(-1))
+        if key not in self._films:
+            import torch
+            with torch.inference_mode():
+                fl = [f for pair in self.net.films(t.to(torch.long)) for f in pair]
+            self._films[key] = {n: np.ascontiguousarray(f.numpy(), dtype=np.float32) for n, f in zip(self._names, fl)}
+        return self._films[key]
 
     def prepare(self, cond: torch.Tensor, mask: torch.Tensor) -> tuple:
         return self.net.prepare(cond, mask)
 
     def denoiser(self, prepared: tuple) -> Denoiser:
         cfeat = np.ascontiguousarray(prepared[1].detach().numpy(), dtype=np.float32)
-        run = self.session.run
+        run, films = self.session.run, self.films
 
         import torch
 
         def fn(x: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
-            out = run(None, {"x_t": np.ascontiguousarray(x.numpy(), dtype=np.float32),
-                             "t": t.numpy().astype(np.int64, copy=False), "cfeat": cfeat})[0]
+            out = run(None, {"x_t": np.ascontiguousarray(x.numpy(), dtype=np.float32), "cfeat": cfeat,
+                             **films(t)})[0]
             return torch.from_numpy(out)
         return fn
 

@@ -79,10 +79,17 @@ class ResBlock(nn.Module):
         self.film = nn.Linear(time_dim, 2 * cout)
         self.skip = nn.Conv1d(cin, cout, 1) if cin != cout else nn.Identity()
 
-    def forward(self, x: torch.Tensor, temb: torch.Tensor) -> torch.Tensor:  # x (B, C, T)
-        h = self.act(self.norm1(self.conv1(x)))
+    def film_of(self, temb: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(1 + scale, shift), each (B, cout, 1): what the timestep does to this block."""
         scale, shift = self.film(temb).unsqueeze(-1).chunk(2, dim=1)
-        h = h * (1 + scale) + shift
+        return 1 + scale, shift
+
+    def forward(self, x: torch.Tensor, temb: torch.Tensor | None = None,
+                film: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:  # x (B, C, T)
+        """``film`` (from :meth:`film_of`) replaces ``temb``."""
+        h = self.act(self.norm1(self.conv1(x)))
+        scale1, shift = film if film is not None else self.film_of(temb)
+        h = h * scale1 + shift
         h = self.act(self.norm2(self.conv2(h)))
         return h + self.skip(x)
 
@@ -121,12 +128,24 @@ class TemporalUNet(nn.Module):
         c = torch.cat([cond * mask, mask], dim=-1).transpose(1, 2)
         return wx, nn.functional.conv1d(c, wc, self.inp.bias, padding=self.cfg.kernel // 2)
 
-    def forward(self, x_t: torch.Tensor, t: torch.Tensor, cond: torch.Tensor | None = None,
-                mask: torch.Tensor | None = None, prepared: tuple | None = None) -> torch.Tensor:
+    def blocks(self) -> list[ResBlock]:
+        """Every residual block, in the order of :meth:`films`."""
+        return [*self.down_blocks, self.mid, *self.up_blocks]
+
+    def films(self, t: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """Inference helper: everything the timestep ``t`` (B,) does, one (1 + scale, shift) per
+        block.  A sampler visits 25 fixed timesteps, so these can be computed once per step
+        value and given to ``forward(..., films=...)`` (t2f.runtime's exported graphs do)."""
+        temb = self.time_mlp(timestep_embedding(t, self.cfg.time_dim))
+        return [b.film_of(temb) for b in self.blocks()]
+
+    def forward(self, x_t: torch.Tensor, t: torch.Tensor | None, cond: torch.Tensor | None = None,
+                mask: torch.Tensor | None = None, prepared: tuple | None = None,
+                films: list | None = None) -> torch.Tensor:
         """x_t (B, T, x_ch), t (B,), cond/mask (B, T, cond_ch) -> x0 estimate (B, T, x_ch).
         T must be divisible by 2 ** (len(mults) - 1).  ``prepared`` (from :meth:`prepare`)
-        replaces cond/mask."""
-        temb = self.time_mlp(timestep_embedding(t, self.cfg.time_dim))
+        replaces cond/mask, ``films`` (from :meth:`films`) replaces t."""
+        fl = iter(films if films is not None else self.films(t))
         if prepared is None:
             h = self.inp(torch.cat([x_t, cond * mask, mask], dim=-1).transpose(1, 2))
         else:
@@ -134,14 +153,14 @@ class TemporalUNet(nn.Module):
             h = nn.functional.conv1d(x_t.transpose(1, 2), wx, None, padding=self.cfg.kernel // 2) + cfeat
         skips = []
         for i, blk in enumerate(self.down_blocks):
-            h = blk(h, temb)
+            h = blk(h, film=next(fl))
             if i < len(self.downs):
                 skips.append(h)
                 h = self.downs[i](h)
-        h = self.mid(h, temb)
+        h = self.mid(h, film=next(fl))
         for up, blk in zip(self.ups, self.up_blocks):
             h = up(h)
-            h = blk(torch.cat([h, skips.pop()], dim=1), temb)
+            h = blk(torch.cat([h, skips.pop()], dim=1), film=next(fl))
         return self.out(h).transpose(1, 2)
 
 

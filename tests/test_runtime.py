@@ -13,7 +13,8 @@ from conftest import FIXTURES, ROOT
 from t2f.features import WINDOW
 from t2f.generator import CHECKPOINT_DIR, Generator, WindowRequest
 from t2f.rollout import default_pose
-from t2f.runtime import make_runner, onnx_available, resolve_runtime
+from t2f.runtime import exp_mish, make_runner, onnx_available, resolve_runtime
+from t2f.unet import TemporalUNet, UNetConfig
 
 needs_onnx = pytest.mark.skipif(not onnx_available(), reason="onnxruntime / onnx not installed")
 needs_ckpt = pytest.mark.skipif(not (CHECKPOINT_DIR / "fullbody.pt").is_file(), reason="no committed checkpoints")
@@ -50,6 +51,24 @@ def test_onnx_networks_agree_with_torch(cache):
     # exported once, into the cache, not next to the checkpoints
     assert len(list((cache / "onnx").glob("unet_*.onnx"))) == 2
     assert not list(CHECKPOINT_DIR.glob("*.onnx"))
+
+
+def test_the_exported_graph_s_pieces_are_the_network_s_own():
+    """What the ONNX graph is built from: Mish without Softplus is Mish (no NaN at any input),
+    and the timestep's (1 + scale, shift) per block, computed once, give the network's output
+    bit for bit."""
+    x = torch.cat([torch.linspace(-100, 100, 20001), torch.tensor([-1e30, 1e30, 0.0])])
+    want, got = torch.nn.functional.mish(x), exp_mish(x)
+    assert torch.isfinite(got[:-3]).all() and not torch.isnan(got).any()
+    assert float((want - got).abs().max()) < 1e-5
+    assert float(((want - got).abs() / want.abs().clamp(min=1e-3))[:-3].max()) < 1e-5
+    net = TemporalUNet(UNetConfig(x_ch=5, cond_ch=3, width=16)).eval()
+    xt, cond, mask = torch.randn(2, WINDOW, 5), torch.randn(2, WINDOW, 3), torch.ones(2, WINDOW, 3)
+    t = torch.tensor([999, 17])
+    with torch.no_grad():
+        assert torch.equal(net(xt, t, cond, mask), net(xt, None, cond, mask, films=net.films(t)))
+        prepared = net.prepare(cond, mask)
+        assert torch.equal(net(xt, t, prepared=prepared), net(xt, None, prepared=prepared, films=net.films(t)))
 
 
 @needs_onnx

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import bisect
 import dataclasses
+import math
 import queue
 import sys
 import threading
@@ -35,7 +36,15 @@ from t2f.convention import FPS
 from t2f.transfer.stream import TransferStream
 
 PREVIEW_BUFFER_S = 2.0
-QUEUE_FRAMES = 8
+#: frames between capture and transfer: a second of input (at least QUEUE_MIN_FRAMES).  A
+#: window of generation takes longer than the frames between windows take to capture, so a
+#: shorter queue filled up during each window, the capture thread waited on it, and then the
+#: generation waited on the capture for the rest of the next window's frames: the two threads
+#: took turns (measured on the 2-core CPU, tennis video, LiteRT pose: an 8-frame queue gave
+#: realtime factor 0.85, the main thread idle 3.2 s of 13; see docs/RESULTS.md for a second).
+#: A camera drops the oldest frame once it is full, so it also bounds the added latency.
+QUEUE_S = 1.0
+QUEUE_MIN_FRAMES = 8
 #: the status line's medians are over this much of the latest input
 STATUS_WINDOW_S = 1.0
 _STOP = object()
@@ -91,7 +100,7 @@ class Pipeline:
                  meta: LiveMeta, realtime: bool, status=None):
         self.samples, self.stream, self.sinks, self.meta = samples, stream, sinks, meta
         self.drop, self.realtime = meta.is_camera, realtime
-        self.q_cap: queue.Queue = queue.Queue(maxsize=QUEUE_FRAMES)
+        self.q_cap: queue.Queue = queue.Queue(maxsize=max(QUEUE_MIN_FRAMES, math.ceil(QUEUE_S * meta.fps)))
         self.stats = Stats()
         self.stop_event = threading.Event()
         self.status = status
