@@ -321,9 +321,10 @@ class PhysicsGuide:
         """One Polyak step, backtracked: FK is far from linear in the 6D rotations, and a full
         step can raise the penalty it was sized to remove (measured: 11 -> 35 on a paw lift), so
         the step is halved until the penalty drops, or none is taken.  The full step and its
-        ``backtracks`` halvings are scored in one batch (tensor ops of this size cost their
-        overhead, not their arithmetic: one batch of 5 is ~1.3 evaluations' time, where the
-        halvings one by one averaged 2.5), and the largest that lowers the penalty is taken."""
+        ``backtracks`` halvings are scored in one batch, and the largest that lowers the penalty
+        is taken: tensor ops of this size cost their overhead, not their arithmetic, so a
+        batch of 5 took 1.45 evaluations' time (1.63 vs 1.13 ms, one thread), where the
+        halvings one by one took 2.45 evaluations a step (the tennis video, live)."""
         with torch.inference_mode(False), torch.enable_grad():
             x = x0_hat.clone().requires_grad_(True)
             loss = self._loss(x)
