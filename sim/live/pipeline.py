@@ -40,8 +40,9 @@ PREVIEW_BUFFER_S = 2.0
 #: window of generation takes longer than the frames between windows take to capture, so a
 #: shorter queue filled up during each window, the capture thread waited on it, and then the
 #: generation waited on the capture for the rest of the next window's frames: the two threads
-#: took turns (measured on the 2-core CPU, tennis video, LiteRT pose: an 8-frame queue gave
-#: realtime factor 0.85, the main thread idle 3.2 s of 13; see docs/RESULTS.md for a second).
+#: took turns (2-core CPU, the tennis video, LiteRT pose: with 8 frames the main thread sat
+#: idle 3.2 s of 13, realtime factor 0.88 / 0.94 against 0.99 / 0.97 with a second; streamed
+#: over MJPEG with --video, 65 % / 77 % of the camera's frames were used against 98 % / 100 %).
 #: A camera drops the oldest frame once it is full, so it also bounds the added latency.
 QUEUE_S = 1.0
 QUEUE_MIN_FRAMES = 8
