@@ -165,6 +165,13 @@ def film_names(net: TemporalUNet) -> list[str]:
     return [f"{kind}{k}" for k in range(len(net.blocks())) for kind in ("scale", "shift")]
 
 
+def film_inputs(net: TemporalUNet, t: torch.Tensor) -> list[torch.Tensor]:
+    """The values of the inputs :func:`film_names` names, for the timesteps ``t`` (B,)."""
+    import torch
+    with torch.no_grad():
+        return [f for pair in net.films(t.to(torch.long)) for f in pair]
+
+
 def cache_dir() -> Path:
     """Where exported graphs are kept: ``$T2F_CACHE/onnx``, else the user cache."""
     env = os.environ.get("T2F_CACHE")
@@ -192,8 +199,7 @@ def export_onnx(net: TemporalUNet, path: Path, frames: int = 32) -> Path:
     mod = _prepared_module(net)
     x = torch.zeros(1, frames, net.cfg.x_ch)
     cfeat = torch.zeros(1, net.cfg.width, frames)
-    with torch.no_grad():
-        films = [f for pair in net.films(torch.full((1,), 500, dtype=torch.long)) for f in pair]
+    films = film_inputs(net, torch.full((1,), 500, dtype=torch.long))
     names = film_names(net)
     fd, tmp = tempfile.mkstemp(suffix=".onnx.tmp", dir=path.parent)
     os.close(fd)
@@ -235,10 +241,8 @@ class OnnxRunner:
         """The graph's timestep inputs for the timesteps ``t`` (B,), computed once per value."""
         key = tuple(int(v) for v in t.reshape(-1))
         if key not in self._films:
-            import torch
-            with torch.inference_mode():
-                fl = [f for pair in self.net.films(t.to(torch.long)) for f in pair]
-            self._films[key] = {n: np.ascontiguousarray(f.numpy(), dtype=np.float32) for n, f in zip(self._names, fl)}
+            self._films[key] = {n: np.ascontiguousarray(f.numpy(), dtype=np.float32)
+                                for n, f in zip(self._names, film_inputs(self.net, t))}
         return self._films[key]
 
     def prepare(self, cond: torch.Tensor, mask: torch.Tensor) -> tuple:
