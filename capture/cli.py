@@ -56,7 +56,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--start", type=float, default=0.0, help="video: start time (s)")
     ap.add_argument("--end", type=float, default=None, help="video: end time (s)")
     ap.add_argument("--max-frames", type=int, default=None, help="stop after this many frames")
-    ap.add_argument("--threads", type=int, default=None, help="OpenCV threads (default: OpenCV's choice)")
+    ap.add_argument("--threads", type=int, default=None,
+                    help="OpenCV threads (default: OpenCV's choice) and LiteRT's (default 1)")
     ap.add_argument("--runtime", choices=("cv2", "litert"), default="cv2",
                     help="landmark network runtime: OpenCV DNN (default) or LiteRT (needs ai-edge-litert)")
     return ap
@@ -77,7 +78,8 @@ def run(args: argparse.Namespace) -> dict:
     writer = None
     try:
         bar = tqdm(total=total, unit="frame", desc="capture", disable=None)
-        estimator = None if isinstance(source, SessionSource) else BlazePoseEstimator(BlazePoseConfig(runtime=args.runtime))
+        estimator = None if isinstance(source, SessionSource) else \
+            BlazePoseEstimator(BlazePoseConfig(runtime=args.runtime, threads=args.threads or 1))
         for step in run_capture(source, estimator, record=args.record, fov_deg=args.fov, max_frames=args.max_frames):
             results.append(step.result)
             pose_ms.append(step.pose_ms)

@@ -29,6 +29,12 @@ def _side(i: int) -> int:
     return 0 if name.startswith("left") else 1 if name.startswith("right") else 2
 
 
+#: the side of every landmark and the colour slot of every edge, looked up once: live, the
+#: preview is drawn in the capture thread for every frame (the name search took 0.7 ms a frame)
+_SIDES = tuple(_side(i) for i in range(max(LM.values()) + 1))
+_EDGE_SIDES = tuple(_SIDES[a] if _SIDES[a] == _SIDES[b] else 2 for a, b in CONNECTIONS)
+
+
 def draw_pose(image: np.ndarray, pose: PoseResult, min_visibility: float = 0.3, draw_roi: bool = True) -> np.ndarray:
     """A copy of `image` (H, W, 3) BGR with the skeleton (left blue, right orange), the crop
     and the presence score; a pose the gate rejected is drawn grey."""
@@ -37,15 +43,14 @@ def draw_pose(image: np.ndarray, pose: PoseResult, min_visibility: float = 0.3, 
     pts = pose.landmarks_px
     colours = (LEFT_BGR, RIGHT_BGR, MID_BGR) if pose.present else (REJECTED_BGR,) * 3
     if np.all(np.isfinite(pts[:, :2])):
-        for a, b in CONNECTIONS:
-            if min(pose.visibility[a], pose.visibility[b]) < min_visibility:
-                continue
-            side = _side(a) if _side(a) == _side(b) else 2
-            cv2.line(out, tuple(np.round(pts[a, :2]).astype(int)), tuple(np.round(pts[b, :2]).astype(int)),
-                     colours[side], 2 * scale, cv2.LINE_AA)
-        for i, p in enumerate(pts):
-            if pose.visibility[i] >= min_visibility:
-                cv2.circle(out, tuple(np.round(p[:2]).astype(int)), 2 * scale, colours[_side(i)], -1, cv2.LINE_AA)
+        px = np.round(pts[:, :2]).astype(int).tolist()
+        vis = (np.asarray(pose.visibility) >= min_visibility).tolist()
+        for (a, b), side in zip(CONNECTIONS, _EDGE_SIDES):
+            if vis[a] and vis[b]:
+                cv2.line(out, px[a], px[b], colours[side], 2 * scale, cv2.LINE_AA)
+        for i, p in enumerate(px[:len(vis)]):
+            if vis[i]:
+                cv2.circle(out, p, 2 * scale, colours[_SIDES[i]], -1, cv2.LINE_AA)
     if draw_roi and pose.roi is not None:
         r = pose.roi
         corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * r.size / 2 @ rotation_2d(r.rotation).T + [r.cx, r.cy]

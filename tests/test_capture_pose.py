@@ -109,6 +109,24 @@ def test_litert_runtime_matches_cv2(model: LandmarkModel) -> None:
         LandmarkModel(runtime="tpu")
 
 
+def test_litert_takes_one_thread_by_default_and_any_count_agrees() -> None:
+    """One thread per role: live, the second core is generation's (a 2-thread pose pool fought
+    it).  Another count is a choice of speed only, not of output."""
+    pytest.importorskip("ai_edge_litert")
+    img = cv2.cvtColor(image("tennis_standing.jpg"), cv2.COLOR_BGR2RGB)
+    roi = Roi(146.0, 257.0, 458.0, -0.09)
+    one = LandmarkModel(runtime="litert")
+    assert one.threads == 1 and BlazePoseConfig().threads == 1
+    a, b = one.run(img, roi), LandmarkModel(runtime="litert", threads=2).run(img, roi)
+    np.testing.assert_allclose(a.points_px, b.points_px, atol=1e-3)
+    np.testing.assert_allclose(a.world_m, b.world_m, atol=1e-4)
+    for bad in (0, 1.5, True):
+        with pytest.raises(ValueError, match="threads must be an integer >= 1"):
+            LandmarkModel(runtime="litert", threads=bad)
+        with pytest.raises(ValueError, match="threads must be an integer >= 1"):
+            BlazePoseConfig(threads=bad)
+
+
 def test_missing_model_file_is_a_clear_error(tmp_path: Path) -> None:
     with pytest.raises(ModelFileError, match="not found"):
         LandmarkModel(tmp_path / "none.tflite")

@@ -16,11 +16,11 @@ from capture.pose.roi import ROI_SCALE, roi_from_alignment, rotation_2d
 from capture.types import N_LANDMARKS, PoseResult, Roi
 
 
-def default_detector() -> PersonDetector:
+def default_detector(threads: int = 1) -> PersonDetector:
     """The BlazePose detector when a TFLite runtime (ai-edge-litert) is installed, else HOG."""
     try:
         from capture.pose.detector_blazepose import BlazePoseDetector
-        return BlazePoseDetector()
+        return BlazePoseDetector(threads=threads)
     except ImportError:
         from capture.pose.detector_hog import HogDetector
         return HogDetector()
@@ -41,9 +41,12 @@ class BlazePoseConfig:
     world_beta: float = 4.0
     smooth: bool = True
     runtime: str = "cv2"            # landmark network runtime: "cv2" (OpenCV DNN) or "litert"
+    threads: int = 1                # LiteRT threads of the networks (one per role: LandmarkModel)
     gate: GateConfig = field(default_factory=GateConfig)
 
     def __post_init__(self) -> None:
+        if isinstance(self.threads, bool) or not isinstance(self.threads, int) or self.threads < 1:
+            raise ValueError(f"threads must be an integer >= 1; got {self.threads!r}")
         if not 0.0 < self.track_score < 1.0:
             raise ValueError(f"track_score must be in (0, 1); got {self.track_score}")
         if self.refine_steps < 0:
@@ -73,8 +76,8 @@ class BlazePoseEstimator(PoseEstimator):
     def __init__(self, config: BlazePoseConfig | None = None, detector: PersonDetector | None = None,
                  model: LandmarkModel | None = None) -> None:
         self.config = config or BlazePoseConfig()
-        self.model = model or LandmarkModel(runtime=self.config.runtime)
-        self.detector = detector or default_detector()
+        self.model = model or LandmarkModel(runtime=self.config.runtime, threads=self.config.threads)
+        self.detector = detector or default_detector(self.config.threads)
         self.gate = PresenceGate(self.config.gate)
         c = self.config
         self._f_px = OneEuroFilter(c.px_min_cutoff_hz, c.px_beta)

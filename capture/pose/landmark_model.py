@@ -46,9 +46,10 @@ class LandmarkOutput:
 
 
 class _Cv2Runner:
-    """cv2.dnn: wants an NCHW blob (NHWC input fails)."""
+    """cv2.dnn: wants an NCHW blob (NHWC input fails).  Its threads are OpenCV's, set for the
+    whole process (cv2.setNumThreads), so ``threads`` is not its own."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, threads: int = 1) -> None:
         self.net = cv2.dnn.readNetFromTFLite(str(path))
         self._names = [OUT_LANDMARKS, OUT_PRESENCE, OUT_WORLD]
 
@@ -60,7 +61,7 @@ class _Cv2Runner:
 class _LiteRtRunner:
     """ai-edge-litert (optional, ~2x faster here): NHWC float input."""
 
-    def __init__(self, path: Path, threads: int = 2) -> None:
+    def __init__(self, path: Path, threads: int = 1) -> None:
         from ai_edge_litert.interpreter import Interpreter
         self.interp = Interpreter(model_path=str(path), num_threads=threads)
         self.interp.allocate_tensors()
@@ -81,9 +82,16 @@ class LandmarkModel:
     """Runs the landmark network on a rotated square crop of an RGB image.
 
     `runtime`: "cv2" (OpenCV DNN, the default, no extra package) or "litert" (the TFLite
-    runtime from ai-edge-litert; same outputs to ~1e-3 px, about twice as fast here)."""
+    runtime from ai-edge-litert; same outputs to ~1e-3 px, about twice as fast here).
 
-    def __init__(self, path: Path = LANDMARK_MODEL, check_hash: bool = True, runtime: str = "cv2") -> None:
+    `threads` (LiteRT): 1 by default, one per role.  Two are faster on an idle machine (10 vs
+    17 ms a crop here) but live, generation has the other core: there the second thread only
+    fought it (the tennis video with --realtime --video on 2 cores, two threads against one:
+    media / wall 0.83 vs 0.98, latency p50 1.45 vs 0.55 s, pose 24 vs 23 ms a frame,
+    generation 350 vs 272 ms a window)."""
+
+    def __init__(self, path: Path = LANDMARK_MODEL, check_hash: bool = True, runtime: str = "cv2",
+                 threads: int = 1) -> None:
         path = Path(path)
         if not path.is_file():
             raise ModelFileError(f"landmark model not found: {path}")
@@ -91,8 +99,10 @@ class LandmarkModel:
             raise ModelFileError(f"landmark model {path} is not the expected file (sha256 differs)")
         if runtime not in RUNTIMES:
             raise ValueError(f"runtime must be one of {', '.join(RUNTIMES)}; got {runtime!r}")
-        self.path, self.runtime = path, runtime
-        self._run = RUNTIMES[runtime](path)
+        if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+            raise ValueError(f"threads must be an integer >= 1; got {threads!r}")
+        self.path, self.runtime, self.threads = path, runtime, threads
+        self._run = RUNTIMES[runtime](path, threads)
 
     def run(self, image_rgb: np.ndarray, roi: Roi) -> LandmarkOutput:
         """`image_rgb` (H, W, 3) uint8 RGB (the model is trained on RGB; BGR doubles the error)."""

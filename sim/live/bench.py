@@ -3,11 +3,13 @@
 usage: python -m sim.live.bench [--video ../shared/data/video/gvhmr_tennis.mp4] [--json FILE]
                                 [--pose-runtime cv2|litert]
 
-Two runs of the real pipeline on a shared video (BlazePose -> 3D human -> both diffusion
-stages): (1) as fast as possible, giving the realtime factor (media seconds / wall seconds);
-(2) paced at the video's own frame rate like a camera, giving end-to-end latency (a dog frame's
-output time minus the capture time of the human frame of the same moment: 0.5 s of window plus
-compute and queueing) and dropped frames.  Prints the per-stage budget per second of input.
+Three runs of the real pipeline on a shared video (BlazePose -> 3D human -> both diffusion
+stages): (1) as fast as possible, giving the realtime factor (seconds of dog generated per
+wall second, sim.live.pipeline.Stats); (2) paced at the video's own frame rate like a camera
+(--realtime), giving end-to-end latency (a dog frame's output time minus the capture time of
+the human frame of the same moment: the receding horizon's commit plus compute and queueing)
+and dropped frames; (3) paced with the preview video as well (--realtime --video), as issues
+13 and 14 measure it.  Prints the per-stage budget per second of input.
 """
 from __future__ import annotations
 
@@ -33,27 +35,34 @@ def main(argv: list[str] | None = None) -> int:
     from sim.live.cli import main as live
     res = {}
     with tempfile.TemporaryDirectory() as d:
-        for name, extra in (("fast", []), ("paced", ["--realtime"])):
+        for name, extra in (("fast", []), ("paced", ["--realtime"]),
+                            ("paced_video", ["--realtime", "--video", str(Path(d) / "preview.mp4")])):
             out = Path(d) / f"{name}.json"
             rc = live(["--source", a.video, "--json", str(out), "--quiet", "--pose-runtime", a.pose_runtime, *extra])
             if rc != 0:
                 return rc
             res[name] = json.loads(out.read_text())
-    f, p = res["fast"], res["paced"]
+    f, p, pv = res["fast"], res["paced"], res["paced_video"]
     fps = f["input_fps"]
     budget = {
         "pose_ms_per_s": (f["pose_ms_p50"] or 0) * fps,
-        "generation_ms_per_s": (f["gen_ms_p50"] or 0) * 2.0,     # one window per 0.5 s
+        "generation_ms_per_s": (f["gen_ms_p50"] or 0) * 2.0,     # one window per 0.5 s (unpaced: commit 30)
     }
     summary = {
         "video": a.video, "pose_runtime": a.pose_runtime, "input_fps": fps,
         "realtime_factor": f["realtime_factor"], "latency_s_p50": p["latency_s_p50"],
         "latency_s_p95": p["latency_s_p95"], "dropped_frames_paced": p["dropped_frames"],
+        "paced_video": {k: pv[k] for k in ("realtime_factor", "latency_s_p50", "latency_s_p95",
+                                           "dropped_frames", "preview_frames", "preview_frames_dropped",
+                                           "preview_dog_renders", "preview_dog_held")},
         "pose_ms_p50": f["pose_ms_p50"], "gen_ms_p50": f["gen_ms_p50"], "budget_ms_per_input_s": budget,
         "runs": res,
     }
     print(f"input {fps:.1f} fps; realtime factor {f['realtime_factor']:.2f} (>= 1 keeps up); "
           f"paced latency p50 {p['latency_s_p50']:.2f} s, p95 {p['latency_s_p95']:.2f} s, dropped {p['dropped_frames']}")
+    print(f"paced with --video: realtime factor {pv['realtime_factor']:.2f}, latency p50 {pv['latency_s_p50']:.2f} s, "
+          f"p95 {pv['latency_s_p95']:.2f} s, dropped {pv['dropped_frames']}; preview {pv['preview_frames']} frames "
+          f"({pv['preview_frames_dropped']} dropped), the dog rendered {pv['preview_dog_renders']} times")
     print(f"budget per second of input on 2 cores: pose {budget['pose_ms_per_s']:.0f} ms "
           f"({f['pose_ms_p50']:.0f} ms x {fps:.0f} frames), generation {budget['generation_ms_per_s']:.0f} ms "
           f"({f['gen_ms_p50']:.0f} ms x 2 windows)")

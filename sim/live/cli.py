@@ -145,7 +145,8 @@ def _main(argv: list[str] | None, stopper: "_Stopper") -> int:
     ap.add_argument("--intrinsics", default=None, help="camera intrinsics JSON (fx, fy, cx, cy, width, height)")
     ap.add_argument("--threads", type=threads_arg, default=1, help="torch threads for generation (default 1)")
     ap.add_argument("--pose-threads", type=threads_arg, default=1,
-                    help="OpenCV threads for pose (default 1: one core for pose, one for generation)")
+                    help="threads for pose, OpenCV's and LiteRT's (default 1: one core for pose, one for "
+                         "generation; a second pose thread only fights generation for its core)")
     ap.add_argument("--no-footlock", action="store_true", help="BVH without paw pinning (t2f.footlock)")
     ap.add_argument("--no-smooth", action="store_true", help="BVH without temporal smoothing (t2f.smooth)")
     ap.add_argument("--no-physics", action="store_true",
@@ -239,7 +240,7 @@ def _main(argv: list[str] | None, stopper: "_Stopper") -> int:
                       "on OpenCV DNN, ~2.5x slower (~45-60 ms a frame: a 30 fps camera will not keep "
                       "up); pip install ai-edge-litert", file=sys.stderr)
         try:
-            estimator = BlazePoseEstimator(BlazePoseConfig(runtime=a.pose_runtime))
+            estimator = BlazePoseEstimator(BlazePoseConfig(runtime=a.pose_runtime, threads=a.pose_threads))
         except (ImportError, RuntimeError, ValueError) as e:
             fail("t2f-live", f"pose estimator: {str(e).splitlines()[0]}")
 
@@ -274,7 +275,7 @@ def _main(argv: list[str] | None, stopper: "_Stopper") -> int:
                                 smooth=not a.no_smooth, replan=ReplanConfig(commit), streaming=True)
         samples = human_samples(source, estimator, a.record, a.fov,
                                 preview_h=VideoSink.HEIGHT if (a.video or a.rerun or a.rerun_save) else None)
-        meta = LiveMeta(a.source, source_fps, is_camera)
+        meta = LiveMeta(a.source, source_fps, is_camera, paced=a.realtime or is_camera)
         pipe = Pipeline(samples, stream, sinks, meta, realtime=a.realtime or is_camera)
         pipe.open()
     except Exception as e:  # a sink that cannot start (GL, rig file) is a set-up error

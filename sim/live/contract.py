@@ -29,6 +29,8 @@ class LiveMeta:
     source: str
     fps: float                  # the source's nominal frame rate (a preview video's rate)
     is_camera: bool             # a live camera drops frames rather than fall behind
+    paced: bool = False         # played at the source's own rate (a camera, or --realtime): the
+                                # sinks never hold the dog up (they drop their own data first)
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.fps) and self.fps > 0):

@@ -66,6 +66,11 @@ class Stats:
     t_last_wall: float = 0.0
     t_first_s: float | None = None          # source clock of the first and the last sample
     t_last_s: float = 0.0
+    # the dog's output: sums of (source time, wall time) of every chunk's last frame, relative
+    # to the first chunk's, for realtime_factor's line fit (constant memory over an hour)
+    out_first: tuple[float, float] | None = None
+    out_n: int = 0
+    out_sums: list = field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0])   # x, y, xx, xy
 
     @property
     def media_s(self) -> float:
@@ -75,14 +80,46 @@ class Stats:
         span = self.t_last_s - self.t_first_s
         return span * self.frames / (self.frames - 1) if self.frames > 1 else 0.0
 
+    def output(self, wall: float, t_s: float) -> None:
+        """A dog chunk ending at source time ``t_s`` was generated at ``wall``."""
+        if self.out_first is None:
+            self.out_first = (t_s, wall)
+        x, y = t_s - self.out_first[0], wall - self.out_first[1]
+        self.out_n += 1
+        for k, v in enumerate((x, y, x * x, x * y)):
+            self.out_sums[k] += v
+
+    @property
+    def wall_s(self) -> float:
+        """Wall time from reading the first frame to the end of the run."""
+        first = self.t_last_wall if self.t_first_wall is None else self.t_first_wall
+        return max(self.t_last_wall - first, 1e-9)
+
+    @property
+    def realtime_factor(self) -> float | None:
+        """Seconds of dog generated per wall second (>= 1 keeps up): the inverse slope of the
+        line fitted to when each dog chunk was generated (wall) against the source time of its
+        last frame.  Why not media / wall: a live run's wall time goes on after its input ends,
+        for the last window's latency, so a run paced like a camera that never fell behind read
+        0.98 on a 10 s clip (the tennis video: 10.44 s of input, 10.65 s of wall) and could never
+        read 1; and a rate between the first and the last chunk alone moves with those two
+        chunks' latencies.  A dog that falls behind has a latency that grows with time: a slope
+        above 1.  With under 3 chunks, or under half a second of them: media / wall."""
+        n, (sx, sy, sxx, sxy) = self.out_n, self.out_sums
+        var = n * sxx - sx * sx
+        if n >= 3 and var > 0 and sx / n > 0.25:
+            slope = (n * sxy - sx * sy) / var
+            if slope > 0:
+                return 1.0 / slope
+        return self.media_s / self.wall_s if self.frames else None
+
     def summary(self) -> dict:
         def p(x, q):
             return float(np.percentile(x, q)) if len(x) else None
-        wall = max(self.t_last_wall - (self.t_first_wall or self.t_last_wall), 1e-9)
         media = self.media_s
         return {
             "frames": self.frames, "dog_frames": self.dog_frames, "seconds": media,
-            "wall_s": wall, "realtime_factor": media / wall if self.frames else None,
+            "wall_s": self.wall_s, "realtime_factor": self.realtime_factor if self.frames else None,
             "input_fps": self.frames / media if media > 0 else None,
             "latency_s_p50": p(self.latency_s, 50), "latency_s_p95": p(self.latency_s, 95),
             "pose_ms_p50": p(self.pose_ms, 50), "pose_ms_p95": p(self.pose_ms, 95),
@@ -263,6 +300,7 @@ class Pipeline:
         if len(self.chunks) > 64:
             self._forget_chunks()
         st.dog_frames += chunk.n_frames
+        st.output(now, chunk.t_end_s)
         # latency of each dog frame: from the reading of the human frame of its instant
         half = 0.5 / FPS
         near = max(half, self._input_period())       # a human frame within this is "the same instant"

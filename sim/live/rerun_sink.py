@@ -4,9 +4,9 @@ source's timeline (entity paths: t2f.rerun_log).
 
 Why a thread and two queues: logging must never slow the dog.  Dog chunks and status rows are
 small and always logged (they go first); camera images are the expensive part (JPEG encoding,
-~2-5 ms each), so they wait in a bounded queue.  From a camera a full queue drops the oldest
-image (counted: ``rerun_camera_frames_dropped``); from a file the queue applies back-pressure,
-so a recording of a file run holds every frame.
+~2-5 ms each), so they wait in a bounded queue.  Paced (a camera, --realtime) a full queue
+drops the oldest image (counted: ``rerun_camera_frames_dropped``); from a file as fast as it
+goes the queue applies back-pressure, so a recording of a file run holds every frame.
 """
 from __future__ import annotations
 
@@ -45,7 +45,7 @@ class RerunSink(Sink):
 
     def open(self, meta: LiveMeta) -> None:
         from t2f.rerun_log import open_recording
-        self.drop = meta.is_camera
+        self.drop = meta.is_camera or meta.paced
         self.rec = open_recording("t2f-live", self.save, self.view, camera=True)
         self._thread.start()
 

@@ -91,18 +91,28 @@ class VideoSink(Sink):
     H.264 in a fragmented mp4 (sim.h264: browsers play it; a killed run leaves a playable file).
 
     Every camera frame is written; the dog is rendered at most ``dog_fps`` times a second of
-    source time and held in between.  Why: software GL costs ~30-40 ms a dog frame whatever
-    the size (the skin's 34,000 triangles), which at 30 fps would take a whole core from pose
+    source time and held in between.  Why: software GL costs ~25 ms a dog frame (480x360, the
+    skin's 34,000 triangles and the floor), which at 30 fps would take a whole core from pose
     and generation.  The dog's motion itself (the BVH, the rig) is never decimated.
     Rendering and encoding run in their own thread, so they overlap generation.  From a file
-    every frame is kept (the queue applies back-pressure); from a camera a frame the renderer
-    has no room for is dropped and counted, so the preview never delays the dog."""
+    as fast as it goes every frame is kept (the queue applies back-pressure).  Paced (a camera,
+    --realtime) the preview never delays the dog: while more than ``BEHIND`` frames wait, the
+    dog image is held instead of rendered (at least every ``MAX_HOLD_S`` of source time it is
+    rendered anyway; counted: ``preview_dog_held``), so the camera side keeps every frame, and
+    a frame it has no room for at all is dropped and counted.  Why: the render thread runs on
+    what pose and generation leave, and on the tennis video with --realtime it had 33 ms of
+    wall a frame for 33 ms of input, so the generation thread waited 1.6 s of the 10.4 s for
+    room in its queue (up to 0.3 s at a time): the dog's latency."""
 
     QUEUE = 32
     #: preview height in pixels (the camera image is scaled to it: capture.run.human_samples)
     HEIGHT = 360
-    #: dog renders per second of source time (10: the dog moves on screen, at ~1/3 of a core)
+    #: dog renders per second of source time (10: the dog moves on screen, at ~1/4 of a core)
     DOG_FPS = 10.0
+    #: paced: frames waiting above which the dog image is held, not rendered ...
+    BEHIND = 4
+    #: ... but never for longer than this (s of source time)
+    MAX_HOLD_S = 0.5
 
     def __init__(self, path: str | Path, dog_width: int = 480, dog_fps: float = DOG_FPS):
         if not dog_fps > 0:
@@ -110,7 +120,7 @@ class VideoSink(Sink):
         self.path, self.dog_width, self.dog_fps = Path(path), dog_width, float(dog_fps)
         self.fps, self.drop = 30.0, False
         self.writer = None
-        self.frames = self.dropped = self.dog_renders = 0
+        self.frames = self.dropped = self.dog_renders = self.dog_held = 0
         self._dog_img: np.ndarray | None = None
         self._dog_t = -np.inf
         self.q: queue.Queue = queue.Queue(maxsize=self.QUEUE)
@@ -120,7 +130,7 @@ class VideoSink(Sink):
 
     def open(self, meta: LiveMeta) -> None:
         from sim.h264 import H264Writer
-        self.fps, self.drop = meta.fps, meta.is_camera
+        self.fps, self.drop = meta.fps, meta.is_camera or meta.paced
         os.environ.setdefault("LP_NUM_THREADS", "1")     # software GL: one thread, like every role
         self.writer = H264Writer(self.path, self.fps)
         self._thread.start()
@@ -164,7 +174,12 @@ class VideoSink(Sink):
 
     def _dog(self, renderer, f: PreviewFrame) -> np.ndarray:
         # half a camera frame of slack, so 30 fps input renders every 3rd frame at 10 dog fps
-        if self._dog_img is None or f.t_s - self._dog_t >= 1.0 / self.dog_fps - 0.5 / self.fps:
+        since = f.t_s - self._dog_t
+        if self._dog_img is not None and since >= 1.0 / self.dog_fps - 0.5 / self.fps and self.drop \
+                and self.q.qsize() > self.BEHIND and since < self.MAX_HOLD_S:
+            self.dog_held += 1           # behind the camera: the frames first, the dog later
+            return self._dog_img
+        if self._dog_img is None or since >= 1.0 / self.dog_fps - 0.5 / self.fps:
             self._dog_img = cv2.cvtColor(renderer.render_positions(f.dog_positions), cv2.COLOR_RGB2BGR)
             self._dog_t = f.t_s
             self.dog_renders += 1
@@ -191,7 +206,7 @@ class VideoSink(Sink):
             print(f"t2f-live: the preview video stopped after {self.frames} frames "
                   f"({type(self._error).__name__}: {self._error}); {self.path} holds those", file=sys.stderr)
         return {"preview_frames": self.frames, "preview_frames_dropped": self.dropped,
-                "preview_dog_renders": self.dog_renders}
+                "preview_dog_renders": self.dog_renders, "preview_dog_held": self.dog_held}
 
 
 class RigSink(Sink):

@@ -231,6 +231,13 @@ def bench_section(g, live) -> list[str]:
                 f"frames dropped. Budget per second of input: pose {b['pose_ms_per_s']:.0f} ms "
                 f"({live['pose_ms_p50']:.0f} ms/frame), generation {b['generation_ms_per_s']:.0f} ms "
                 f"({live['gen_ms_p50']:.0f} ms/window).", ""]
+        pv = live.get("paced_video")
+        if pv:
+            out += [f"Paced with the preview video as well (`--realtime --video`): realtime factor "
+                    f"**{pv['realtime_factor']:.2f}**, latency p50 **{pv['latency_s_p50']:.2f} s**, p95 "
+                    f"{pv['latency_s_p95']:.2f} s, {pv['dropped_frames']} frames dropped; the preview wrote "
+                    f"{pv['preview_frames']} frames ({pv['preview_frames_dropped']} dropped) and rendered the dog "
+                    f"{pv['preview_dog_renders']} times.", ""]
     return out
 
 
