@@ -272,6 +272,7 @@ class PhysicsGuide:
         self.calls = 0
         self.active: bool | None = None              # decided on the first x0 in reach
         self._tgt: Target | None = None              # the target for autograd, see _autograd_target
+        self._stacked: dict[int, tuple] = {}         # (flight_ok, target) repeated, by copies: see _loss
 
     def needed(self, x0_hat: torch.Tensor) -> bool:
         """Whether this window asks for a force no dog makes: a frame off a jump with no paw
@@ -311,10 +312,11 @@ class PhysicsGuide:
         window's B samples, stacked candidate-major."""
         paws, root, com = key_points(x, self.norm)
         con = x[..., CONTACT_SLICE] * 0.5 + 0.5                   # the {-1, 1} contact normaliser
-        flight_ok, tgt = self.flight_ok, self._autograd_target()
-        if copies > 1:
-            flight_ok = flight_ok.repeat(copies, 1)
-            tgt = None if tgt is None else Target(tgt.z_m.repeat(copies, 1, 1), tgt.mask.repeat(copies, 1, 1))
+        if copies not in self._stacked:       # the same every step: stacked once
+            tgt = self._autograd_target()
+            self._stacked[copies] = (self.flight_ok.repeat(copies, 1), None if tgt is None else
+                                     Target(tgt.z_m.repeat(copies, 1, 1), tgt.mask.repeat(copies, 1, 1)))
+        flight_ok, tgt = self._stacked[copies]
         return total(penalties(paws, root, com, con, flight_ok, self.cfg, tgt), self.cfg)
 
     def _step(self, x0_hat: torch.Tensor) -> torch.Tensor:

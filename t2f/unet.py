@@ -84,11 +84,10 @@ class ResBlock(nn.Module):
         scale, shift = self.film(temb).unsqueeze(-1).chunk(2, dim=1)
         return 1 + scale, shift
 
-    def forward(self, x: torch.Tensor, temb: torch.Tensor | None = None,
-                film: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:  # x (B, C, T)
-        """``film`` (from :meth:`film_of`) replaces ``temb``."""
+    def forward(self, x: torch.Tensor, film: tuple[torch.Tensor, torch.Tensor]) -> torch.Tensor:  # x (B, C, T)
+        """``film``: this block's (1 + scale, shift), from :meth:`film_of`."""
         h = self.act(self.norm1(self.conv1(x)))
-        scale1, shift = film if film is not None else self.film_of(temb)
+        scale1, shift = film
         h = h * scale1 + shift
         h = self.act(self.norm2(self.conv2(h)))
         return h + self.skip(x)
@@ -153,14 +152,14 @@ class TemporalUNet(nn.Module):
             h = nn.functional.conv1d(x_t.transpose(1, 2), wx, None, padding=self.cfg.kernel // 2) + cfeat
         skips = []
         for i, blk in enumerate(self.down_blocks):
-            h = blk(h, film=next(fl))
+            h = blk(h, next(fl))
             if i < len(self.downs):
                 skips.append(h)
                 h = self.downs[i](h)
-        h = self.mid(h, film=next(fl))
+        h = self.mid(h, next(fl))
         for up, blk in zip(self.ups, self.up_blocks):
             h = up(h)
-            h = blk(torch.cat([h, skips.pop()], dim=1), film=next(fl))
+            h = blk(torch.cat([h, skips.pop()], dim=1), next(fl))
         return self.out(h).transpose(1, 2)
 
 

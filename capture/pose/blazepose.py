@@ -11,7 +11,7 @@ from capture.pose.base import PoseEstimator
 from capture.pose.detector import PersonDetector
 from capture.pose.filters import OneEuroFilter
 from capture.pose.gating import GateConfig, PresenceGate, plausible_pose
-from capture.pose.landmark_model import HIP_CENTER, SCALE_POINT, LandmarkModel, LandmarkOutput
+from capture.pose.landmark_model import HIP_CENTER, SCALE_POINT, LandmarkModel, LandmarkOutput, check_threads
 from capture.pose.roi import ROI_SCALE, roi_from_alignment, rotation_2d
 from capture.types import N_LANDMARKS, PoseResult, Roi
 
@@ -45,8 +45,7 @@ class BlazePoseConfig:
     gate: GateConfig = field(default_factory=GateConfig)
 
     def __post_init__(self) -> None:
-        if isinstance(self.threads, bool) or not isinstance(self.threads, int) or self.threads < 1:
-            raise ValueError(f"threads must be an integer >= 1; got {self.threads!r}")
+        check_threads(self.threads)
         if not 0.0 < self.track_score < 1.0:
             raise ValueError(f"track_score must be in (0, 1); got {self.track_score}")
         if self.refine_steps < 0:

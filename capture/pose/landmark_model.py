@@ -78,6 +78,12 @@ class _LiteRtRunner:
 RUNTIMES = {"cv2": _Cv2Runner, "litert": _LiteRtRunner}
 
 
+def check_threads(threads) -> None:
+    """A network's thread count: an integer >= 1 (ValueError otherwise)."""
+    if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+        raise ValueError(f"threads must be an integer >= 1; got {threads!r}")
+
+
 class LandmarkModel:
     """Runs the landmark network on a rotated square crop of an RGB image.
 
@@ -99,8 +105,7 @@ class LandmarkModel:
             raise ModelFileError(f"landmark model {path} is not the expected file (sha256 differs)")
         if runtime not in RUNTIMES:
             raise ValueError(f"runtime must be one of {', '.join(RUNTIMES)}; got {runtime!r}")
-        if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
-            raise ValueError(f"threads must be an integer >= 1; got {threads!r}")
+        check_threads(threads)
         self.path, self.runtime, self.threads = path, runtime, threads
         self._run = RUNTIMES[runtime](path, threads)
 

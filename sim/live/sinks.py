@@ -175,11 +175,11 @@ class VideoSink(Sink):
     def _dog(self, renderer, f: PreviewFrame) -> np.ndarray:
         # half a camera frame of slack, so 30 fps input renders every 3rd frame at 10 dog fps
         since = f.t_s - self._dog_t
-        if self._dog_img is not None and since >= 1.0 / self.dog_fps - 0.5 / self.fps and self.drop \
-                and self.q.qsize() > self.BEHIND and since < self.MAX_HOLD_S:
-            self.dog_held += 1           # behind the camera: the frames first, the dog later
+        if self._dog_img is not None and since < 1.0 / self.dog_fps - 0.5 / self.fps:
             return self._dog_img
-        if self._dog_img is None or since >= 1.0 / self.dog_fps - 0.5 / self.fps:
+        if self._dog_img is not None and self.drop and self.q.qsize() > self.BEHIND and since < self.MAX_HOLD_S:
+            self.dog_held += 1           # behind the camera: the frames first, the dog later
+        else:
             self._dog_img = cv2.cvtColor(renderer.render_positions(f.dog_positions), cv2.COLOR_RGB2BGR)
             self._dog_t = f.t_s
             self.dog_renders += 1
