@@ -31,21 +31,23 @@ caller's inpainting asks for it higher (a jump arc): an elementwise step, no gra
 ``PhysicsGuide`` uses them as guidance in the DDIM sampler (t2f.diffusion): in the last
 ``1 - start_frac`` of the steps, one gradient step on the x0 estimate per step, sized so the
 linearised penalty drops by ``step`` (a Polyak step: the weights set the balance between the
-terms, not the step length), no extra network evaluation.  The plain sampler of the paper
-is ``Generator(physics=False)``.
+terms, not the step length), no extra network evaluation.  The steps use the same penalty
+and its gradient written out in numpy (t2f.physics_np, 3x faster); the torch functions here
+are the reference it is tested against.  The plain sampler of the paper is
+``Generator(physics=False)``.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
 
+import numpy as np
 import torch
 
+from t2f import physics_np as _np
 from t2f.convention import FPS
 from t2f.features import CONTACT_SLICE, JOINT_CH, N_JOINTS, STAGE1_ROOT_Z, Normalizer
+from t2f.ground import G_M_S2
 from t2f.rotations import sixd_to_matrix
-from t2f.skeleton import DOG
-
-G_M_S2 = 9.81
 
 
 @dataclass(frozen=True)
@@ -96,28 +98,14 @@ class PhysicsConfig:
                 raise ValueError(f"PhysicsConfig.{name} must be an integer; got {getattr(self, name)}")
 
 
-def _ancestors() -> torch.Tensor:
-    """(J, J) A[j, e] = 1 where joint e is j or one of j's ancestors (e's bone lies on j's chain)."""
-    a = torch.zeros(N_JOINTS, N_JOINTS)
-    for j in range(N_JOINTS):
-        e = j
-        while e > 0:
-            a[j, e] = 1.0
-            e = int(DOG.parents[e])
-    return a
-
-
-_ANC = _ancestors()
-_PARENT = torch.as_tensor([max(int(p), 0) for p in DOG.parents])
-_OFFSETS = torch.as_tensor(DOG.offsets, dtype=torch.float32)
-_BODY = torch.as_tensor([not e for e in DOG.is_end], dtype=torch.float32)   # joints that weigh
-#: rows of the penalties' FK: the 4 paws and the centre of mass (the mean of the joints that
-#: weigh), each a sum of bones; only the rotations of those bones' parents are needed
-_ROWS = torch.cat([_ANC[list(DOG.paws)], (_BODY @ _ANC / _BODY.sum())[None]])        # (5, J)
-_USED = torch.nonzero(_ROWS.abs().sum(0) > 0)[:, 0]                                   # bones used
-_ROWS_USED = _ROWS[:, _USED]
-_PARENT_USED = torch.unique(_PARENT[_USED])
-_PARENT_SLOT = torch.as_tensor([int((_PARENT_USED == int(_PARENT[e])).nonzero()) for e in _USED])
+# the FK constants, from t2f.physics_np (which owns them: it cannot import this module)
+_ANC = torch.as_tensor(_np.ANC, dtype=torch.float32)
+_PARENT = torch.as_tensor(_np.PARENT)
+_OFFSETS = torch.as_tensor(_np.OFFSETS, dtype=torch.float32)
+_ROWS_USED = torch.as_tensor(_np.ROWS_USED, dtype=torch.float32)
+_USED = torch.as_tensor(_np.USED)
+_PARENT_USED = torch.as_tensor(_np.PARENT_USED)
+_PARENT_SLOT = torch.as_tensor(_np.PARENT_SLOT)
 
 
 def joint_positions(x: torch.Tensor, norm: Normalizer) -> tuple[torch.Tensor, torch.Tensor]:
@@ -170,15 +158,17 @@ class RootReachGuide:
 
     def __init__(self, cfg: PhysicsConfig, norm: Normalizer, allow_m: torch.Tensor):
         self.cfg, self.norm, self.allow = cfg, norm, allow_m
+        self._sd = float(norm.std[STAGE1_ROOT_Z])
+        # the reach in normalised units: a step is a compare and, rarely, a subtraction
+        self._allow_n = (allow_m - float(norm.mean[STAGE1_ROOT_Z])) / self._sd
 
     def __call__(self, x0_hat: torch.Tensor, done: float) -> torch.Tensor:
-        c, sd = STAGE1_ROOT_Z, float(self.norm.std[STAGE1_ROOT_Z])
-        z = x0_hat[..., c] * sd + float(self.norm.mean[c])
-        excess = torch.relu(z - self.allow)
+        c = STAGE1_ROOT_Z
+        excess = x0_hat[..., c] - self._allow_n              # normalised
         if not bool((excess > 0).any()):
             return x0_hat
         out = x0_hat.clone()
-        out[..., c] = x0_hat[..., c] - self.cfg.root_step * excess / sd
+        out[..., c] = x0_hat[..., c] - self.cfg.root_step * torch.relu(excess)
         return out
 
 
@@ -273,12 +263,14 @@ class PhysicsGuide:
         self.active: bool | None = None              # decided on the first x0 in reach
         self._tgt: Target | None = None              # the target for autograd, see _autograd_target
         self._stacked: dict[int, tuple] = {}         # (flight_ok, target) repeated, by copies: see _loss
+        self._pen = None                             # the numpy penalty (see _penalty)
+        self._mean, self._std = norm.mean.double().numpy(), norm.std.double().numpy()
 
     def needed(self, x0_hat: torch.Tensor) -> bool:
         """Whether this window asks for a force no dog makes: a frame off a jump with no paw
         within ``floor_margin_m + trigger_m`` of the floor, or a paw ``floor_trigger_m`` below it.
         A window that does not (most walking) is left to the plain sampler: the guidance
-        costs ~5 ms a step on one CPU thread, and planted-paw sliding is the paw pinning's
+        costs ~2 ms a step on one CPU thread, and planted-paw sliding is the paw pinning's
         job (t2f.footlock)."""
         paws, root, _ = key_points(x0_hat, self.norm)
         low = paws[..., 2].amin(-1)
@@ -319,40 +311,47 @@ class PhysicsGuide:
         flight_ok, tgt = self._stacked[copies]
         return total(penalties(paws, root, com, con, flight_ok, self.cfg, tgt), self.cfg)
 
+    def _penalty(self):
+        """The numpy penalty of this window (t2f.physics_np), made on the first guided step."""
+        if self._pen is None:
+            tgt = self.target
+            self._pen = _np.Penalty(self.cfg, self.norm.mean.numpy(), self.norm.std.numpy(), self.flight_ok.numpy(),
+                                    None if tgt is None else tgt.z_m.numpy(), None if tgt is None else tgt.mask.numpy())
+        return self._pen
+
     def _step(self, x0_hat: torch.Tensor) -> torch.Tensor:
         """One Polyak step, backtracked: FK is far from linear in the 6D rotations, and a full
         step can raise the penalty it was sized to remove (measured: 11 -> 35 on a paw lift), so
         the step is halved until the penalty drops, or none is taken.  The full step and its
         ``backtracks`` halvings are scored in one batch, and the largest that lowers the penalty
-        is taken: tensor ops of this size cost their overhead, not their arithmetic, so a
-        batch of 5 took 1.45 evaluations' time (1.63 vs 1.13 ms, one thread), where the
-        halvings one by one took 2.45 evaluations a step (the tennis video, live)."""
-        with torch.inference_mode(False), torch.enable_grad():
-            x = x0_hat.clone().requires_grad_(True)
-            loss = self._loss(x)
-            if not bool((loss > 0).any()):
-                return x0_hat
-            (g,) = torch.autograd.grad(loss.sum(), x)
+        is taken.  The penalty and its gradient are t2f.physics_np's (by hand, in numpy: 6.2 ->
+        2.2 ms a step on one thread, where torch's per-op overhead was most of the cost); ``_loss``
+        above is the same penalty on torch, the reference."""
+        cfg, pen = self.cfg, self._penalty()
+        x = x0_hat.detach().numpy().astype(np.float64)
+        loss, g = pen(x)
+        if not bool((loss > 0).any()):
+            return x0_hat
         self.calls += 1
-        g, loss = g.detach(), loss.detach()
-        alpha = self.cfg.step * loss / g.square().sum((1, 2)).clamp_min(1e-12)
+        alpha = cfg.step * loss / np.maximum((g * g).sum((1, 2)), 1e-12)
         delta = -alpha[:, None, None] * g
-        big = delta.abs().amax((1, 2), keepdim=True)      # scaled as a whole: the step stays smooth
-        delta = delta * (self.cfg.max_delta / big.clamp_min(self.cfg.max_delta))
-        k = int(self.cfg.backtracks) + 1
-        halvings = 0.5 ** torch.arange(k, dtype=delta.dtype)          # exact: powers of two
-        cands = x0_hat[None] + halvings[:, None, None, None] * delta[None]     # (k, B, T, C)
-        b = x0_hat.shape[0]
-        better = (self._loss(cands.flatten(0, 1), copies=k).view(k, b) < loss).all(1)
+        big = np.abs(delta).max((1, 2), keepdims=True)      # scaled as a whole: the step stays smooth
+        delta = delta * (cfg.max_delta / np.maximum(big, cfg.max_delta))
+        k = int(cfg.backtracks) + 1
+        halvings = 0.5 ** np.arange(k)
+        cands = x[None] + halvings[:, None, None, None] * delta[None]           # (k, B, T, C)
+        b = x.shape[0]
+        better = (pen(cands.reshape(k * b, *x.shape[1:]), grad=False)[0].reshape(k, b) < loss).all(1)
         if not bool(better.any()):
             return x0_hat
-        out = cands[int(better.to(torch.uint8).argmax())]
+        out = cands[int(better.argmax())]
         # keep the joint-position channels with the pose the rotations now give
-        both = joint_positions(torch.cat([out, x0_hat]), self.norm)[0]
-        dp = (both[:b] - both[b:]).flatten(-2)
-        out[..., _POS_IDX] = out[..., _POS_IDX] + dp[..., 3:] / self.norm.std[_POS_IDX]
-        return out
+        both = _np.joint_positions(np.concatenate([out, x]), self._mean, self._std)
+        dp = (both[:b] - both[b:]).reshape(b, x.shape[1], -1)
+        out[..., _POS_IDX_NP] = out[..., _POS_IDX_NP] + dp[..., 3:] / self._std[_POS_IDX_NP]
+        return torch.from_numpy(out.astype(np.float32))
 
 
 #: the joint-position channels but the root's (which the guidance steps itself)
 _POS_IDX = torch.arange(N_JOINTS * JOINT_CH).unflatten(0, (N_JOINTS, JOINT_CH))[1:, :3].flatten()
+_POS_IDX_NP = _POS_IDX.numpy()

@@ -31,6 +31,24 @@ def _mann_window(lift_m=0.0):
     return pack(wpos, wrot, planted)
 
 
+def _leaning_window(norm):
+    """The standing MANN fixture with every leg swung 45 deg to its left and the dog put back on
+    the floor, the front-right paw unplanted: the centre of mass is off the support of the three
+    planted paws (a dog that would topple)."""
+    d = load_dog_bvh(f"{FIX}/dog/D1_005_KAN01_001_excerpt.bvh")
+    pos = torch.as_tensor(d.positions[:WINDOW], dtype=torch.float32)[None]
+    rot = torch.as_tensor(d.rotations[:WINDOW], dtype=torch.float32)[None]
+    wpos, wrot = to_window(pos, rot, *window_frame(pos[:, 0, 0], rot[:, 0, 0]))
+    on_legs = P._ANC[list(DOG.paws)].sum(0) == 1                   # bones on one leg's chain
+    c, s = np.cos(np.radians(45)), np.sin(np.radians(45))
+    roll = torch.tensor([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]], dtype=torch.float32)
+    for p in {int(DOG.parents[e]) for e in torch.nonzero(on_legs)[:, 0]}:
+        wrot[..., p, :, :] = roll @ wrot[..., p, :, :]
+    planted = torch.tensor([1.0, 0.0, 1.0, 1.0]).expand(1, WINDOW, 4)
+    paws = P.key_points(norm.norm(pack(wpos, wrot, planted)), norm)[0]
+    return norm.norm(pack(wpos - torch.tensor([0.0, 0.0, float(paws[..., 2].max()) + 0.005]), wrot, planted))
+
+
 def test_config_validated():
     with pytest.raises(ValueError):
         P.PhysicsConfig(step=0.0)
@@ -113,3 +131,38 @@ def test_physics_keeps_the_dog_on_the_floor():
         low = dog.positions[:, list(DOG.paws), 2].min(1)
         out[on] = float((low > 0.03).mean())
     assert out[True] < out[False], out
+
+
+def test_numpy_penalty_and_gradient_match_torch_autograd(gens):
+    """t2f.physics_np (the guidance's penalty by hand) against the torch reference and its
+    autograd gradient, on real MANN windows perturbed so that every term is active."""
+    from t2f.physics_np import Penalty, joint_positions
+    norm, cfg = gens[0].norm, P.PhysicsConfig()
+    gen = torch.Generator().manual_seed(0)
+    base = torch.cat([norm.norm(_mann_window(lift)) for lift in (0.10, -0.05, 0.0, 0.25)])
+    x = base + 0.3 * torch.randn(base.shape, generator=gen)
+    x[..., P.CONTACT_SLICE] = base[..., P.CONTACT_SLICE]            # planted paws stay planted
+    x = torch.cat([x, _leaning_window(norm)])
+    flight = torch.zeros(5, WINDOW, dtype=torch.bool)
+    flight[3, 8:24] = True                                          # the lifted one is in the air
+    z, m = torch.zeros(5, WINDOW, 5), torch.zeros(5, WINDOW, 5)
+    z[:, :, 1], m[:, 10:, 1] = 0.3, 1.0                             # a front paw asked up
+    tgt = P.Target(z, m)
+    xg = x.clone().requires_grad_(True)
+    paws, root, com = P.key_points(xg, norm)
+    terms = P.penalties(paws, root, com, xg[..., P.CONTACT_SLICE] * 0.5 + 0.5, flight, cfg, tgt)
+    for k, v in terms.items():
+        assert float(v.detach().sum()) > 0, f"term {k} is not exercised"
+    ref = P.total(terms, cfg)
+    (gref,) = torch.autograd.grad(ref.sum(), xg)
+    pen = Penalty(cfg, norm.mean.numpy(), norm.std.numpy(), flight.numpy(), z.numpy(), m.numpy())
+    loss, g = pen(x.numpy())
+    np.testing.assert_allclose(loss, ref.detach().numpy(), rtol=1e-4)
+    np.testing.assert_allclose(g, gref.numpy(), rtol=1e-3, atol=1e-4 * float(gref.abs().max()))
+    # candidates stacked candidate-major score as the reference's copies
+    c = torch.cat([x, x * 0.9, x + 0.1])
+    cref = P.PhysicsGuide(cfg, norm, flight, 25, tgt)._loss(c, copies=3)
+    np.testing.assert_allclose(pen(c.numpy(), grad=False)[0], cref.numpy(), rtol=1e-4)
+    # and the full FK
+    np.testing.assert_allclose(joint_positions(x.numpy(), norm.mean.numpy(), norm.std.numpy()),
+                               P.joint_positions(x, norm)[0].numpy(), atol=1e-5)
