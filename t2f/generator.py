@@ -118,6 +118,22 @@ class Generator:
         r = self._runners[id(net)]
         return r.denoiser(r.prepare(cond, mask))
 
+    def warm_up(self, context: DogMotion) -> float:
+        """Generate one throwaway window from ``context`` (its last 2 frames), so that the
+        first real window runs at full speed; returns its wall seconds.  The first window of a
+        process pays one-off costs (ONNX Runtime and torch allocate and pick their kernels on
+        their first runs): 208 ms against 71-81 ms for the next ones (a standing start, one
+        thread).  A live run pays them before its source starts instead of in its first
+        latency.  Nothing is kept: windows are seeded one by one, and the counters are restored."""
+        import time
+        counters = self.retries, self.physics_resamples
+        t0 = time.perf_counter()
+        c = context.slice(context.n_frames - CONTEXT, context.n_frames)
+        self.window(WindowRequest(c.positions, c.rotations, c.contacts,
+                                  target_xy=c.positions[-1, DOG.root, :2] + np.array([0.3, 0.0])), seed=0)
+        self.retries, self.physics_resamples = counters
+        return time.perf_counter() - t0
+
     # ------------------------------------------------------------------------------------
     @torch.inference_mode()
     def window(self, req: WindowRequest, seed: int = 0) -> DogMotion:

@@ -80,6 +80,10 @@ def test_generate_window_deterministic(tiny_ckpts, tmp_path):
     c = gen.window(req, seed=4)
     assert a.positions.shape == (WINDOW, DOG.n_joints, 3) and np.isfinite(a.positions).all()
     assert np.array_equal(a.positions, b.positions) and not np.array_equal(a.positions, c.positions)
+    # a warm-up window (t2f-live's, before its source starts) changes nothing that follows
+    gen.retries = 2
+    assert gen.warm_up(pose) > 0 and gen.retries == 2
+    assert np.array_equal(gen.window(req, seed=3).positions, a.positions)
     # positions come from FK with the MANN bone lengths
     bl = np.linalg.norm(a.positions[:, 1:] - a.positions[:, DOG.parents[1:]], axis=-1)
     assert np.allclose(bl, DOG.bone_lengths()[1:], atol=1e-4)

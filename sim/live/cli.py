@@ -229,6 +229,8 @@ def _main(argv: list[str] | None, stopper: "_Stopper") -> int:
         source.close()
         fail("t2f-live", str(e).splitlines()[0])
     note("t2f-live", gen.runtime_note)
+    from t2f.rollout import default_pose
+    gen.warm_up(default_pose("stand"))        # the first window at full speed (Generator.warm_up)
     estimator = None
     if not a.source.endswith((".jsonl", ".session")):
         from capture.pose.blazepose import BlazePoseConfig, BlazePoseEstimator
