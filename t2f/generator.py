@@ -53,6 +53,10 @@ class WindowRequest:
     #: stage 1 is sampled again (fresh noise, at most RETRIES times) while its root height
     #: falls below this on a generated frame; the highest of the tries is kept
     min_root_z: float | None = None
+    #: the new frames (after the context) that ``min_root_z`` looks at; None: all of them.  A
+    #: replanned window commits only its first frames, and a dip in the others is never shown
+    #: (the next window plans them again), so it is no reason to sample again
+    min_root_frames: int | None = None
 
 
 #: extra stage-1 samples a window may take to satisfy ``WindowRequest.min_root_z``
@@ -174,10 +178,11 @@ class Generator:
         allow = None if self.physics is None else self._root_allowance(inp1, traj.norm)
         guide1 = None if allow is None else RootReachGuide(self.physics, traj.norm, allow)
         best, best_z = None, -np.inf
+        floor_end = WINDOW if req.min_root_frames is None else CONTEXT + max(1, int(req.min_root_frames))
         for _ in range(1 + (RETRIES if req.min_root_z is not None else 0)):
             y = self.sched.sample(denoise1, (1, WINDOW, STAGE1_CH),
                                   self.steps, gen, inp1, 1.0, guide=guide1)
-            z = float(traj.norm.denorm(y)[0, CONTEXT:, STAGE1_ROOT_Z].min())
+            z = float(traj.norm.denorm(y)[0, CONTEXT:floor_end, STAGE1_ROOT_Z].min())
             if z > best_z:
                 best, best_z = y, z
             if req.min_root_z is None or z >= req.min_root_z:

@@ -352,9 +352,16 @@ def test_receding_horizon_commits_early_and_keeps_walking():
     for bad in (0, 31, 12.5, True):
         with pytest.raises(ValueError, match="commit_frames must be an integer in 1..30"):
             ReplanConfig(bad)
+    class Floors(Generator):             # the real generator, noting each window's root floor
+        def window(self, req, seed=0):
+            self.floors.append((req.min_root_z, req.min_root_frames))
+            return super().window(req, seed)
+
     h = load_human(FIXTURES / "human" / "bandai_walk_excerpt.bvh")
     n = 150                                            # 2.5 s
-    st = TransferStream(Generator(steps=4, runtime="torch"), replan=ReplanConfig(12))
+    gen = Floors(steps=4, runtime="torch")
+    gen.floors = []
+    st = TransferStream(gen, replan=ReplanConfig(12))
     for i in range(n):
         for c in st.push(h.positions[i], i / FPS):
             assert c.n_frames == 12 and c.first_frame + 12 == i + 1     # its last frame is the newest input
@@ -364,6 +371,15 @@ def test_receding_horizon_commits_early_and_keeps_walking():
     walked = np.linalg.norm(m.positions[-1, DOG.root, :2] - m.positions[0, DOG.root, :2])
     human = np.linalg.norm(h.positions[n - 1, 0, :2] - h.positions[0, 0, :2])
     assert walked > 0.5 * human
+    # a walking dog's root floor looks only at the frames each window keeps (12), not at the
+    # planned frames the next window replaces; a whole-window commit looks at all 30
+    floored = [f for z, f in gen.floors if z is not None]
+    assert floored and set(floored[:-1]) == {12}
+    gen.floors = []
+    whole = TransferStream(gen)
+    for i in range(n):
+        whole.push(h.positions[i], i / FPS)
+    assert {f for z, f in gen.floors if z is not None} == {30}
 
 
 VIEWER_SCRIPT = """

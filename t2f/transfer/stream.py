@@ -473,6 +473,7 @@ class TransferStream:
         upright = all(p.root_height is not None and p.root_height.upright for p in presets[CONTEXT:])
         if upright and ctx.positions[-1, DOG.root, 2] >= STANDING_FLOOR_M:
             req.min_root_z = STANDING_FLOOR_M
+            req.min_root_frames = commit_end - s - CONTEXT      # the frames this window keeps
         look = presets[-1].look if self.look_override is None else self.look_override
         if look:
             yaw = feats.head_yaw[s_o:s_o + WINDOW] + self.dheading
