@@ -157,10 +157,9 @@ class RootReachGuide:
     hind legs' reach, or the height the caller's inpainting imposes there if higher."""
 
     def __init__(self, cfg: PhysicsConfig, norm: Normalizer, allow_m: torch.Tensor):
-        self.cfg, self.norm, self.allow = cfg, norm, allow_m
-        self._sd = float(norm.std[STAGE1_ROOT_Z])
+        self.cfg = cfg
         # the reach in normalised units: a step is a compare and, rarely, a subtraction
-        self._allow_n = (allow_m - float(norm.mean[STAGE1_ROOT_Z])) / self._sd
+        self._allow_n = (allow_m - float(norm.mean[STAGE1_ROOT_Z])) / float(norm.std[STAGE1_ROOT_Z])
 
     def __call__(self, x0_hat: torch.Tensor, done: float) -> torch.Tensor:
         c = STAGE1_ROOT_Z
@@ -261,10 +260,7 @@ class PhysicsGuide:
         self.last = (n_steps - 1) / n_steps          # ``done`` at the last DDIM step
         self.calls = 0
         self.active: bool | None = None              # decided on the first x0 in reach
-        self._tgt: Target | None = None              # the target for autograd, see _autograd_target
-        self._stacked: dict[int, tuple] = {}         # (flight_ok, target) repeated, by copies: see _loss
         self._pen = None                             # the numpy penalty (see _penalty)
-        self._mean, self._std = norm.mean.double().numpy(), norm.std.double().numpy()
 
     def needed(self, x0_hat: torch.Tensor) -> bool:
         """Whether this window asks for a force no dog makes: a frame off a jump with no paw
@@ -290,27 +286,6 @@ class PhysicsGuide:
             x0_hat = self._step(x0_hat)
         return x0_hat
 
-    def _autograd_target(self) -> Target | None:
-        """The target as ordinary tensors (the sampler runs in inference mode, whose tensors
-        autograd may not use); made once, on the first guided step."""
-        if self.target is None:
-            return None
-        if self._tgt is None:
-            self._tgt = Target(self.target.z_m.clone(), self.target.mask.clone())
-        return self._tgt
-
-    def _loss(self, x: torch.Tensor, copies: int = 1) -> torch.Tensor:
-        """(copies * B,) the penalty of ``x`` (copies * B, T, 247): ``copies`` candidates of the
-        window's B samples, stacked candidate-major."""
-        paws, root, com = key_points(x, self.norm)
-        con = x[..., CONTACT_SLICE] * 0.5 + 0.5                   # the {-1, 1} contact normaliser
-        if copies not in self._stacked:       # the same every step: stacked once
-            tgt = self._autograd_target()
-            self._stacked[copies] = (self.flight_ok.repeat(copies, 1), None if tgt is None else
-                                     Target(tgt.z_m.repeat(copies, 1, 1), tgt.mask.repeat(copies, 1, 1)))
-        flight_ok, tgt = self._stacked[copies]
-        return total(penalties(paws, root, com, con, flight_ok, self.cfg, tgt), self.cfg)
-
     def _penalty(self):
         """The numpy penalty of this window (t2f.physics_np), made on the first guided step."""
         if self._pen is None:
@@ -325,7 +300,7 @@ class PhysicsGuide:
         the step is halved until the penalty drops, or none is taken.  The full step and its
         ``backtracks`` halvings are scored in one batch, and the largest that lowers the penalty
         is taken.  The penalty and its gradient are t2f.physics_np's (by hand, in numpy: 6.2 ->
-        2.2 ms a step on one thread, where torch's per-op overhead was most of the cost); ``_loss``
+        2.2 ms a step on one thread, where torch's per-op overhead was most of the cost); ``penalties``
         above is the same penalty on torch, the reference."""
         cfg, pen = self.cfg, self._penalty()
         x = x0_hat.detach().numpy().astype(np.float64)
@@ -346,9 +321,9 @@ class PhysicsGuide:
             return x0_hat
         out = cands[int(better.argmax())]
         # keep the joint-position channels with the pose the rotations now give
-        both = _np.joint_positions(np.concatenate([out, x]), self._mean, self._std)
+        both = pen.joint_positions(np.concatenate([out, x]))
         dp = (both[:b] - both[b:]).reshape(b, x.shape[1], -1)
-        out[..., _POS_IDX_NP] = out[..., _POS_IDX_NP] + dp[..., 3:] / self._std[_POS_IDX_NP]
+        out[..., _POS_IDX_NP] = out[..., _POS_IDX_NP] + dp[..., 3:] / pen.std.reshape(-1)[_POS_IDX_NP]
         return torch.from_numpy(out.astype(np.float32))
 
 

@@ -48,10 +48,9 @@ ROWS_USED = ROWS[:, USED]                                                       
 PARENT_USED = np.unique(PARENT[USED])                                             # (P,)
 PARENT_SLOT = np.searchsorted(PARENT_USED, PARENT[USED])                          # (E,) into it
 
-_PU, _SLOT, _ROWS = PARENT_USED, PARENT_SLOT, ROWS_USED
 _OFF_USED = OFFSETS[USED]                                    # (E, 3) bones the penalties use
 #: (P, E) 1 where bone e hangs from used parent p: gathers bone gradients to their rotation
-_SCATTER = (np.arange(len(_PU))[:, None] == _SLOT[None]).astype(np.float64)
+_SCATTER = (np.arange(len(PARENT_USED))[:, None] == PARENT_SLOT[None]).astype(np.float64)
 #: (3P, E) the bone gradients gathered to the rotation columns' (b1, b2, b3 of each parent)
 _GATHER = np.concatenate([_SCATTER * _OFF_USED[:, k] for k in range(3)])
 _EPS = 1e-8
@@ -71,6 +70,13 @@ def _rows(m: np.ndarray, a: np.ndarray) -> np.ndarray:
     """m (R, E) applied over axis 2 of a (B, T, E, 3) -> (B, T, R, 3), as one matrix product."""
     b, t, e, c = a.shape
     return (m @ a.transpose(2, 0, 1, 3).reshape(e, -1)).reshape(-1, b, t, c).transpose(1, 2, 0, 3)
+
+
+def _bones(b1: np.ndarray, b2: np.ndarray, b3: np.ndarray, slot: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """(B, T, E, 3) each bone, its parent's rotation (columns b1, b2, b3 at ``slot``) applied to
+    its offset (E, 3)."""
+    o = offsets
+    return b1[:, :, slot] * o[:, 0:1] + b2[:, :, slot] * o[:, 1:2] + b3[:, :, slot] * o[:, 2:3]
 
 
 def _gram_schmidt(a1: np.ndarray, a2: np.ndarray) -> tuple:
@@ -122,12 +128,11 @@ class Penalty:
         x = np.asarray(x, np.float64)
         b, t = x.shape[:2]
         j = x[..., : N_JOINTS * JOINT_CH].reshape(b, t, N_JOINTS, JOINT_CH) * self.std + self.mean
-        rot6 = j[:, :, _PU, 3:]
+        rot6 = j[:, :, PARENT_USED, 3:]
         b1, b2, b3, gs = _gram_schmidt(rot6[..., :3], rot6[..., 3:])
-        o = _OFF_USED
-        bone = (b1[:, :, _SLOT] * o[:, 0:1] + b2[:, :, _SLOT] * o[:, 1:2] + b3[:, :, _SLOT] * o[:, 2:3])
+        bone = _bones(b1, b2, b3, PARENT_SLOT, _OFF_USED)
         root = j[:, :, 0, :3]
-        pts = root[:, :, None] + _rows(_ROWS, bone)
+        pts = root[:, :, None] + _rows(ROWS_USED, bone)
         paws, com = pts[:, :, :4], pts[:, :, 4]
         z = paws[..., 2]
 
@@ -211,26 +216,22 @@ class Penalty:
 
         gpts = np.concatenate([gp, gcom[:, :, None]], 2)                # (B, T, 5, 3)
         groot += gpts.sum(2)
-        gbone = _rows(_ROWS.T, gpts)                                    # (B, T, E, 3)
+        gbone = _rows(ROWS_USED.T, gpts)                                    # (B, T, E, 3)
         g1, g2, g3 = np.split(_rows(_GATHER, gbone), 3, axis=2)         # (B, T, P, 3) each
         ga1, ga2 = _gram_schmidt_grad(b1, b2, gs, g1, g2, g3)
         gj = np.zeros((b, t, N_JOINTS, JOINT_CH))
         gj[:, :, 0, :3] = groot
-        gj[:, :, _PU, 3:6] += ga1
-        gj[:, :, _PU, 6:9] += ga2
+        gj[:, :, PARENT_USED, 3:6] += ga1
+        gj[:, :, PARENT_USED, 6:9] += ga2
         gx = np.zeros_like(x)
         gx[..., : N_JOINTS * JOINT_CH] = (gj * self.std).reshape(b, t, -1)
         return loss, gx
 
+    def joint_positions(self, x: np.ndarray) -> np.ndarray:
+        """Normalised stage-2 features (B, T, 247) -> FK joint positions (B, T, J, 3), as
+        t2f.physics.joint_positions (the root, and every joint from the rotations and the bones)."""
+        j = np.asarray(x, np.float64)[..., : N_JOINTS * JOINT_CH].reshape(*x.shape[:2], N_JOINTS, JOINT_CH) \
+            * self.std + self.mean
+        b1, b2, b3, _ = _gram_schmidt(j[..., 3:6], j[..., 6:9])
+        return j[:, :, :1, :3] + _rows(ANC, _bones(b1, b2, b3, PARENT, OFFSETS))
 
-def joint_positions(x: np.ndarray, mean: np.ndarray, std: np.ndarray) -> np.ndarray:
-    """Normalised stage-2 features (B, T, 247) -> FK joint positions (B, T, J, 3), as
-    t2f.physics.joint_positions (the root, and every joint from the rotations and the bones)."""
-    n = N_JOINTS * JOINT_CH
-    j = np.asarray(x, np.float64)[..., :n].reshape(*x.shape[:2], N_JOINTS, JOINT_CH) \
-        * np.asarray(std, np.float64)[:n].reshape(N_JOINTS, JOINT_CH) \
-        + np.asarray(mean, np.float64)[:n].reshape(N_JOINTS, JOINT_CH)
-    b1, b2, b3, _ = _gram_schmidt(j[..., 3:6], j[..., 6:9])
-    par, o = PARENT, OFFSETS
-    bone = b1[:, :, par] * o[:, 0:1] + b2[:, :, par] * o[:, 1:2] + b3[:, :, par] * o[:, 2:3]
-    return j[:, :, :1, :3] + _rows(ANC, bone)

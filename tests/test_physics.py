@@ -136,7 +136,7 @@ def test_physics_keeps_the_dog_on_the_floor():
 def test_numpy_penalty_and_gradient_match_torch_autograd(gens):
     """t2f.physics_np (the guidance's penalty by hand) against the torch reference and its
     autograd gradient, on real MANN windows perturbed so that every term is active."""
-    from t2f.physics_np import Penalty, joint_positions
+    from t2f.physics_np import Penalty
     norm, cfg = gens[0].norm, P.PhysicsConfig()
     gen = torch.Generator().manual_seed(0)
     base = torch.cat([norm.norm(_mann_window(lift)) for lift in (0.10, -0.05, 0.0, 0.25)])
@@ -159,10 +159,11 @@ def test_numpy_penalty_and_gradient_match_torch_autograd(gens):
     loss, g = pen(x.numpy())
     np.testing.assert_allclose(loss, ref.detach().numpy(), rtol=1e-4)
     np.testing.assert_allclose(g, gref.numpy(), rtol=1e-3, atol=1e-4 * float(gref.abs().max()))
-    # candidates stacked candidate-major score as the reference's copies
+    # candidates stacked candidate-major score as the reference on the window repeated
     c = torch.cat([x, x * 0.9, x + 0.1])
-    cref = P.PhysicsGuide(cfg, norm, flight, 25, tgt)._loss(c, copies=3)
+    paws, root, com = P.key_points(c, norm)
+    cref = P.total(P.penalties(paws, root, com, c[..., P.CONTACT_SLICE] * 0.5 + 0.5, flight.repeat(3, 1), cfg,
+                               P.Target(z.repeat(3, 1, 1), m.repeat(3, 1, 1))), cfg)
     np.testing.assert_allclose(pen(c.numpy(), grad=False)[0], cref.numpy(), rtol=1e-4)
     # and the full FK
-    np.testing.assert_allclose(joint_positions(x.numpy(), norm.mean.numpy(), norm.std.numpy()),
-                               P.joint_positions(x, norm)[0].numpy(), atol=1e-5)
+    np.testing.assert_allclose(pen.joint_positions(x.numpy()), P.joint_positions(x, norm)[0].numpy(), atol=1e-5)
