@@ -179,7 +179,8 @@ class Generator:
         guide1 = None if allow is None else RootReachGuide(self.physics, traj.norm, allow)
         best, best_z = None, -np.inf
         floor_end = WINDOW if req.min_root_frames is None else CONTEXT + max(1, int(req.min_root_frames))
-        for _ in range(1 + (RETRIES if req.min_root_z is not None else 0)):
+        for k in range(1 + (RETRIES if req.min_root_z is not None else 0)):
+            self.retries += k > 0        # counted when taken (the last try may fail too)
             y = self.sched.sample(denoise1, (1, WINDOW, STAGE1_CH),
                                   self.steps, gen, inp1, 1.0, guide=guide1)
             z = float(traj.norm.denorm(y)[0, CONTEXT:floor_end, STAGE1_ROOT_Z].min())
@@ -187,7 +188,6 @@ class Generator:
                 best, best_z = y, z
             if req.min_root_z is None or z >= req.min_root_z:
                 break
-            self.retries += 1
         y = best
         hard = [] if self.physics is None else [(t, *t(None)) for t in req.inpaint
                                                 if t.stage == "trajectory" and getattr(t, "guide", False)]
@@ -254,7 +254,8 @@ class Generator:
         cfg = self.physics
         flight_ok = flight_allowed(root_z, cfg, allow)
         best, best_f = None, np.inf
-        for _ in range(1 + int(cfg.resample_tries)):
+        for k in range(1 + int(cfg.resample_tries)):
+            self.physics_resamples += k > 0
             x = self.sched.sample(denoise, (1, WINDOW, FULL_CH), self.steps, gen, inpaint, 1.0,
                                   guide=PhysicsGuide(cfg, self.norm, flight_ok, self.steps, target))
             paws = key_points(x, self.norm)[0]
@@ -263,7 +264,6 @@ class Generator:
                 best, best_f = x, f
             if f <= cfg.resample_float_frac:
                 break
-            self.physics_resamples += 1
         return best
 
     def _inpainter(self, stage: str, targets: list, norm: Normalizer, ch: int) -> Callable | None:
