@@ -270,18 +270,28 @@ class Generator:
         mine = [t for t in targets if t.stage == stage]
         if not mine:
             return None
+        taus = [self.tau if t.tau is None else t.tau for t in mine]
+        # targets that never read the estimate (``static``) give the same values every step:
+        # composed once per set of targets still imposed (~0.2 ms a step otherwise)
+        static = all(getattr(t, "static", False) for t in mine)
+        done_sets: dict[tuple[bool, ...], tuple[torch.Tensor, torch.Tensor]] = {}
 
         def fn(x0_hat, done: float):
+            on = tuple(done < tau for tau in taus)      # a released target: the model restores realism
+            if static and on in done_sets:
+                return done_sets[on]
             z = torch.zeros(1, WINDOW, ch)
             m = torch.zeros_like(z)
-            d = None if x0_hat is None else norm.denorm(x0_hat)
-            for tgt in mine:
-                if done >= (self.tau if tgt.tau is None else tgt.tau):
-                    continue            # this target is released: the model restores realism
-                vals, mask = tgt(d)
-                z = torch.where(mask > 0, vals, z)
-                m = torch.maximum(m, mask)
-            return norm.norm(z), m
+            d = None if x0_hat is None or static else norm.denorm(x0_hat)
+            for tgt, live in zip(mine, on):
+                if live:
+                    vals, mask = tgt(d)
+                    z = torch.where(mask > 0, vals, z)
+                    m = torch.maximum(m, mask)
+            out = norm.norm(z), m
+            if static:
+                done_sets[on] = out
+            return out
         return fn
 
     def _to_world(self, x: torch.Tensor, origin: torch.Tensor, yaw: torch.Tensor) -> DogMotion:

@@ -111,3 +111,36 @@ def test_prepared_conditions_match_the_plain_forward():
     t = torch.tensor([321])
     with torch.inference_mode():
         assert torch.allclose(m(x, t, c, mk), m(x, t, prepared=m.prepare(c, mk)), atol=1e-5)
+
+
+def test_inpainting_targets_compose_in_order_and_static_ones_once(tiny_ckpts):
+    """The stage-1 inpainter: a later target overrides an earlier one where both mask a value,
+    a target is released once ``done`` reaches its tau, and a window of targets that never read
+    the estimate (``static``) gives the same values whether composed fresh or remembered; one
+    that reads it (JumpPropagation) follows the estimate."""
+    from t2f.features import STAGE1_CH, STAGE1_PAW_Z, STAGE1_ROOT_Z
+    from t2f.transfer import targets
+    gen = Generator(tiny_ckpts / "trajectory.pt", tiny_ckpts / "fullbody.pt", steps=5)
+    norm = gen.trajectory_stage.norm
+    on = np.ones(WINDOW, bool)
+    late = np.zeros(WINDOW, bool)
+    late[20:] = True
+    low, high = targets.RootHeight(np.full(WINDOW, 0.2), on, tau=0.5), targets.RootHeight(np.full(WINDOW, 0.4), late)
+    paws = targets.PawHeight(np.full((WINDOW, 2), 0.3), np.ones((WINDOW, 2), bool), tau=1.0)
+    assert low.static and paws.static and not targets.JumpPropagation.static
+    fn = gen._inpainter("trajectory", [low, high, paws], norm, STAGE1_CH)
+    for done in (0.0, 0.2, 0.6, 0.9, 0.2):
+        z, m = fn(None, done)
+        zd = norm.denorm(z)[0]
+        root = zd[:, STAGE1_ROOT_Z].numpy()
+        want = np.where(late, 0.4, 0.2) if done < 0.5 else np.where(late, 0.4, 0.0)
+        if done >= gen.tau:
+            want = np.zeros(WINDOW)
+        live = (want != 0)
+        assert np.allclose(root[live], want[live], atol=1e-5) and np.array_equal(m[0, :, STAGE1_ROOT_Z].numpy() > 0, live)
+        assert np.allclose(zd[:, list(STAGE1_PAW_Z)].numpy(), 0.3, atol=1e-5)      # tau 1: every step
+    jump = targets.JumpPropagation(np.full(WINDOW, 0.6), on, tau=1.0)
+    fj = gen._inpainter("trajectory", [jump], norm, STAGE1_CH)
+    x = torch.zeros(1, WINDOW, STAGE1_CH)
+    a, b = fj(x, 0.1)[0], fj(x + 0.5, 0.1)[0]
+    assert not torch.equal(a, b)

@@ -2,11 +2,14 @@
 
 They work on the *denormalised* stage-1 sample in the window frame (whose origin is on the
 floor, so heights are world heights): channels Hips (0-8), left front paw End Site (9-17),
-right front paw End Site (18-26), each [p(3), r6d(6)].
+right front paw End Site (18-26), each [p(3), r6d(6)].  A target whose values never look at
+the estimate says so (``static``): the generator then composes a window's targets once per
+set of targets still imposed, not on every DDIM step.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 import torch
@@ -30,6 +33,7 @@ class RootHeight:
     stage: str = "trajectory"
     tau: float | None = None   # None: the generator's tau
     guide: bool = False        # stage 2's physics guidance holds it too (t2f.physics.Target)
+    static: ClassVar[bool] = True
 
     def __call__(self, x0_hat):
         v, m = _empty()
@@ -47,6 +51,7 @@ class JumpPropagation:
     active: np.ndarray     # (32,) bool: root above m_q + eps
     stage: str = "trajectory"
     tau: float | None = None
+    static: ClassVar[bool] = False
 
     def __call__(self, x0_hat):
         v, m = _empty()
@@ -75,6 +80,7 @@ class PawHeight:
     #: (32,) frames on which both hind paws stand (at ``stance_m``) meanwhile
     hind_planted: np.ndarray | None = None
     stance_m: float = PAW_STANCE_M
+    static: ClassVar[bool] = True
 
     def hind(self) -> tuple[np.ndarray, np.ndarray]:
         """Hind-paw heights (32, 2) and mask (32, 2) for stage 2's guidance."""
