@@ -62,6 +62,7 @@ def test_paced_preview_holds_the_dog_image_not_the_pipeline(tmp_path, paced):
 
     from sim.live.sinks import VideoSink
     from sim.render import RenderUnavailableError
+    assert LiveMeta("0", 30.0, is_camera=True).paced          # a camera is always paced
     frames, motion = _frames(90)
     sink = VideoSink(tmp_path / "p.mp4")
     try:

@@ -35,6 +35,8 @@ class LiveMeta:
     def __post_init__(self) -> None:
         if not (np.isfinite(self.fps) and self.fps > 0):
             raise ValueError(f"source fps must be a positive number; got {self.fps}")
+        if self.is_camera:          # a camera runs at its own rate whatever the caller says
+            object.__setattr__(self, "paced", True)
 
 
 @dataclass(frozen=True)

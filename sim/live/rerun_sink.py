@@ -45,7 +45,7 @@ class RerunSink(Sink):
 
     def open(self, meta: LiveMeta) -> None:
         from t2f.rerun_log import open_recording
-        self.drop = meta.is_camera or meta.paced
+        self.drop = meta.paced
         self.rec = open_recording("t2f-live", self.save, self.view, camera=True)
         self._thread.start()
 

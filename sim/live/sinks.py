@@ -130,7 +130,7 @@ class VideoSink(Sink):
 
     def open(self, meta: LiveMeta) -> None:
         from sim.h264 import H264Writer
-        self.fps, self.drop = meta.fps, meta.is_camera or meta.paced
+        self.fps, self.drop = meta.fps, meta.paced
         os.environ.setdefault("LP_NUM_THREADS", "1")     # software GL: one thread, like every role
         self.writer = H264Writer(self.path, self.fps)
         self._thread.start()
