@@ -44,7 +44,7 @@ demo-data: install
 bench: install
 	$(BIN)/t2f-bench --json $(OUT)/bench_generator.json
 	$(BIN)/python -m sim.live.bench --pose-runtime cv2 --json $(OUT)/bench_live.json
-	$(BIN)/python -m sim.live.bench --pose-runtime litert --json $(OUT)/bench_live_litert.json
+	$(BIN)/python -m sim.live.bench --pose-runtime litert --rounds 3 --json $(OUT)/bench_live_litert.json
 
 # peak memory of t2f-retarget and of t2f-live replaying a session, on 10-minute inputs
 bench-memory: install
@@ -67,7 +67,7 @@ report: install sheets
 	$(BIN)/t2f-eval table --json $(R)/table3.json --markdown $(R)/table3.md --plot docs/img/table3.png
 	$(BIN)/t2f-bench --json $(R)/bench_generator.json
 	$(BIN)/python -m sim.live.bench --pose-runtime cv2 --json $(R)/bench_live.json
-	$(BIN)/python -m sim.live.bench --pose-runtime litert --json $(R)/bench_live_litert.json
+	$(BIN)/python -m sim.live.bench --pose-runtime litert --rounds 3 --json $(R)/bench_live_litert.json
 	mkdir -p $(OUT)/live
 	for v in gvhmr_tennis fall_sit musepose_dance; do \
 	  $(BIN)/t2f-live --quiet --source $(SHARED)/data/video/$$v.mp4 --bvh $(OUT)/live/$$v.bvh \

@@ -225,19 +225,29 @@ def bench_section(g, live) -> list[str]:
                     f"**{g['retarget_wall_s']:.2f} s** (bar: 4 s).", ""]
     if live:
         b = live["budget_ms_per_input_s"]
+        rounds = live.get("rounds", {})
+
+        def spread(run: str, key: str) -> str:
+            """A paced figure's range over the rounds (the figure itself is their median)."""
+            v = rounds.get(run, {}).get(key)
+            return f" ({min(v):.2f}-{max(v):.2f})" if v and len(v) > 1 else ""
+        n = len(rounds.get("paced", {}).get("realtime_factor", [])) or 1
+        med = f" (paced figures: the median of {n} rounds, range in brackets)" if n > 1 else ""
         out += [f"Live pipeline on `{Path(live['video']).name}` ({live['input_fps']:.1f} fps, pose runtime "
-                f"{live['pose_runtime']}): realtime factor **{live['realtime_factor']:.2f}**; paced like a camera: latency "
-                f"p50 **{live['latency_s_p50']:.2f} s**, p95 {live['latency_s_p95']:.2f} s, {live['dropped_frames_paced']} "
+                f"{live['pose_runtime']}){med}: realtime factor **{live['realtime_factor']:.2f}**; paced like a camera: "
+                f"latency p50 **{live['latency_s_p50']:.2f} s**{spread('paced', 'latency_s_p50')}, p95 "
+                f"{live['latency_s_p95']:.2f} s{spread('paced', 'latency_s_p95')}, {live['dropped_frames_paced']} "
                 f"frames dropped. Budget per second of input: pose {b['pose_ms_per_s']:.0f} ms "
                 f"({live['pose_ms_p50']:.0f} ms/frame), generation {b['generation_ms_per_s']:.0f} ms "
                 f"({live['gen_ms_p50']:.0f} ms/window).", ""]
         pv = live.get("paced_video")
         if pv:
             out += [f"Paced with the preview video as well (`--realtime --video`): realtime factor "
-                    f"**{pv['realtime_factor']:.2f}**, latency p50 **{pv['latency_s_p50']:.2f} s**, p95 "
-                    f"{pv['latency_s_p95']:.2f} s, {pv['dropped_frames']} frames dropped; the preview wrote "
-                    f"{pv['preview_frames']} frames ({pv['preview_frames_dropped']} dropped) and rendered the dog "
-                    f"{pv['preview_dog_renders']} times.", ""]
+                    f"**{pv['realtime_factor']:.2f}**{spread('paced_video', 'realtime_factor')}, latency p50 "
+                    f"**{pv['latency_s_p50']:.2f} s**{spread('paced_video', 'latency_s_p50')}, p95 "
+                    f"{pv['latency_s_p95']:.2f} s{spread('paced_video', 'latency_s_p95')}, {pv['dropped_frames']} frames "
+                    f"dropped; the preview wrote {pv['preview_frames']} frames ({pv['preview_frames_dropped']} dropped) "
+                    f"and rendered the dog {pv['preview_dog_renders']} times.", ""]
     return out
 
 
