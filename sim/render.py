@@ -27,6 +27,13 @@ OFFSCREEN_HELP = ("offscreen rendering needs EGL (apt-get install -y libegl1 lib
                   "MUJOCO_GL=osmesa)")
 
 
+#: the floor plane's grid when rendered (a plane's third size is its rendering grid only:
+#: collisions ignore it).  With the model's 0.1 m the floor alone took 17 of a dog frame's 28 ms
+#: on software GL (480x360); at 1 m the frame takes 19-20 ms and no pixel differs by more than 1
+#: of 255 (the checker lines are the texture's, and the light falls evenly on a flat floor)
+FLOOR_RENDER_GRID_M = 1.0
+
+
 class RenderUnavailableError(RuntimeError):
     """No OpenGL context could be made for offscreen rendering."""
 
@@ -92,6 +99,9 @@ class DogRenderer:
         m = self.dog.model
         if msaa is not None:     # multisampling: 0 renders 1.8x faster on software GL (jaggier)
             m.vis.quality.offsamples = int(msaa)
+        # before the GL context, which takes the plane's grid from the model when it is made (the
+        # model may be the process's shared one, sim.model.load_dog: its physics is unchanged)
+        m.geom_size[self.dog.floor, 2] = max(float(m.geom_size[self.dog.floor, 2]), FLOOR_RENDER_GRID_M)
         m.vis.global_.offwidth = max(m.vis.global_.offwidth, self.width)
         m.vis.global_.offheight = max(m.vis.global_.offheight, self.height)
         _headless_backend()

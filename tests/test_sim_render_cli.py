@@ -54,6 +54,30 @@ def test_renderer_draws_the_dog_and_follows_it(renderer):
     assert c.shape == (120, 160, 3) and _dog_pixels(c).mean() > 0.02
 
 
+def test_coarse_floor_grid_draws_the_same_floor(renderer):
+    """The renderer lights the floor on a 1 m grid (sim.render.FLOOR_RENDER_GRID_M), not the
+    model's 0.1 m: the same frame to within 1 of 255 in every pixel."""
+    import mujoco
+
+    from sim.model import DogModel
+    from sim.render import FLOOR_RENDER_GRID_M
+    dog = DogModel()                                     # a fresh compile, not the shared one
+    assert dog.model.geom_size[dog.floor, 2] < FLOOR_RENDER_GRID_M
+    assert renderer.dog.model.geom_size[renderer.dog.floor, 2] == FLOOR_RENDER_GRID_M
+    renderer.reset_camera()
+    q = dog.model.qpos0.copy()
+    ours = renderer.render(q)
+    fine = mujoco.Renderer(dog.model, 120, 160)          # the model's own grid
+    try:
+        fine.update_scene(renderer._data, camera=renderer._cam)
+        for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION):
+            fine.scene.flags[flag] = False
+        ref = fine.render()
+    finally:
+        fine.close()
+    assert np.abs(ours.astype(int) - ref.astype(int)).max() <= 1
+
+
 def test_cli_help(capsys):
     with pytest.raises(SystemExit) as e:
         main(["--help"])

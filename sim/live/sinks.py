@@ -91,9 +91,9 @@ class VideoSink(Sink):
     H.264 in a fragmented mp4 (sim.h264: browsers play it; a killed run leaves a playable file).
 
     Every camera frame is written; the dog is rendered at most ``dog_fps`` times a second of
-    source time and held in between.  Why: software GL costs ~25 ms a dog frame (480x360, the
-    skin's 34,000 triangles and the floor), which at 30 fps would take a whole core from pose
-    and generation.  The dog's motion itself (the BVH, the rig) is never decimated.
+    source time and held in between.  Why: software GL costs ~20 ms a dog frame (480x360, the
+    skin's 34,000 triangles and the floor: sim.render.FLOOR_RENDER_GRID_M), which at 30 fps
+    would take most of a core from pose and generation.  The dog's motion itself (the BVH, the rig) is never decimated.
     Rendering and encoding run in their own thread, so they overlap generation.  From a file
     as fast as it goes every frame is kept (the queue applies back-pressure).  Paced (a camera,
     --realtime) the preview never delays the dog: while more than ``BEHIND`` frames wait, the
