@@ -34,6 +34,14 @@ OFFSCREEN_HELP = ("offscreen rendering needs EGL (apt-get install -y libegl1 lib
 FLOOR_RENDER_GRID_M = 1.0
 
 
+def coarse_floor(dog: DogModel) -> None:
+    """Give the floor plane the rendering grid FLOOR_RENDER_GRID_M.  Call it before a GL context
+    is made for the model, which takes the plane's grid when it is made.  The model may be the
+    process's shared one (sim.model.load_dog): its physics does not change."""
+    f = dog.floor
+    dog.model.geom_size[f, 2] = max(float(dog.model.geom_size[f, 2]), FLOOR_RENDER_GRID_M)
+
+
 class RenderUnavailableError(RuntimeError):
     """No OpenGL context could be made for offscreen rendering."""
 
@@ -99,9 +107,7 @@ class DogRenderer:
         m = self.dog.model
         if msaa is not None:     # multisampling: 0 renders 1.8x faster on software GL (jaggier)
             m.vis.quality.offsamples = int(msaa)
-        # before the GL context, which takes the plane's grid from the model when it is made (the
-        # model may be the process's shared one, sim.model.load_dog: its physics is unchanged)
-        m.geom_size[self.dog.floor, 2] = max(float(m.geom_size[self.dog.floor, 2]), FLOOR_RENDER_GRID_M)
+        coarse_floor(self.dog)           # before the GL context (it takes the grid when made)
         m.vis.global_.offwidth = max(m.vis.global_.offwidth, self.width)
         m.vis.global_.offheight = max(m.vis.global_.offheight, self.height)
         _headless_backend()

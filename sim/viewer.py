@@ -20,7 +20,7 @@ import numpy as np
 
 from capture.cliutil import has_display
 from sim.model import DogModel, load_dog
-from sim.render import FollowCamera, RenderUnavailableError
+from sim.render import FollowCamera, RenderUnavailableError, coarse_floor
 from t2f.convention import FPS
 
 NO_DISPLAY = "no display (DISPLAY / WAYLAND_DISPLAY unset): use --video OUT.mp4 (or --rerun) instead"
@@ -52,6 +52,7 @@ def open_viewer(dog: DogModel, data: mujoco.MjData, show_ui: bool = False,
     if not has_display():
         raise RenderUnavailableError(NO_DISPLAY)
     import mujoco.viewer
+    coarse_floor(dog)                   # the viewer renders in software GL as often as not
     before = set(threading.enumerate())
     handle = mujoco.viewer.launch_passive(dog.model, data, show_left_ui=show_ui, show_right_ui=show_ui)
     window = Window(handle, [t for t in threading.enumerate() if t not in before])
