@@ -49,6 +49,8 @@ def test_stats_json(tennis_runs):
         assert k in s
     assert s["frames"] == 150 and s["dropped_frames"] == 0 and s["person_fraction"] > 0.9
     assert any(r["mode"].startswith("jump") for r in s["modes"])
+    # a replay runs as fast as it can: generation is most of its wall time
+    assert 0.3 < s["gen_busy_fraction"] <= 1.0
 
 
 def test_empty_room_leaves_the_dog_idle(tmp_path):

@@ -34,7 +34,8 @@ from t2f.data import SHARED_DIR
 DEFAULT_VIDEO = SHARED_DIR / "data" / "video" / "gvhmr_tennis.mp4"
 #: the figures a run repeated ``--rounds`` times reports as medians (and ranges); dropped
 #: frames as the worst round's
-ROUND_KEYS = ("realtime_factor", "latency_s_p50", "latency_s_p95", "gen_ms_p50", "pose_ms_p50", "dropped_frames")
+ROUND_KEYS = ("realtime_factor", "latency_s_p50", "latency_s_p95", "gen_ms_p50", "gen_busy_fraction", "pose_ms_p50",
+              "dropped_frames")
 
 
 def main(argv: list[str] | None = None) -> int:

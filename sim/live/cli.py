@@ -309,7 +309,8 @@ def _main(argv: list[str] | None, stopper: "_Stopper") -> int:
         print("t2f-live: no person in view in the whole input; the dog stood idle", file=sys.stderr)
     print(f"{s['frames']} frames ({s['seconds']:.1f} s) in {time.perf_counter() - t0:.1f} s: realtime factor "
           f"{s['realtime_factor'] or 0:.2f}, latency p50 {s['latency_s_p50'] or 0:.2f} s, pose {s['pose_ms_p50'] or 0:.0f} ms, "
-          f"generation {s['gen_ms_p50'] or 0:.0f} ms/window, dropped {s['dropped_frames']}")
+          f"generation {s['gen_ms_p50'] or 0:.0f} ms/window (busy {100 * (s['gen_busy_fraction'] or 0):.0f} % of the run), "
+          f"dropped {s['dropped_frames']}")
     outs = [x for x in (a.bvh, a.video, a.rerun_save, a.json, a.record) if x]
     if outs:
         print("wrote " + ", ".join(outs))

@@ -124,6 +124,9 @@ class Stats:
             "latency_s_p50": p(self.latency_s, 50), "latency_s_p95": p(self.latency_s, 95),
             "pose_ms_p50": p(self.pose_ms, 50), "pose_ms_p95": p(self.pose_ms, 95),
             "gen_ms_p50": p(self.gen_ms, 50), "gen_ms_p95": p(self.gen_ms, 95),
+            # the share of the run the generation thread spent generating: near 1, this CPU has
+            # no time left for it (paced, windows then commit more frames each, and lag)
+            "gen_busy_fraction": min(sum(self.gen_ms) / 1000.0 / self.wall_s, 1.0) if self.gen_ms else None,
             "dropped_frames": self.dropped_frames,
             "person_fraction": self.person_frames / max(self.frames, 1),
         }
