@@ -93,10 +93,11 @@ class VideoSink(Sink):
     Every camera frame is written; the dog is rendered at most ``dog_fps`` times a second of
     source time and held in between.  Why: software GL costs ~20 ms a dog frame (480x360, the
     skin's 34,000 triangles and the floor: sim.render.FLOOR_RENDER_GRID_M), which at 30 fps
-    would take most of a core from pose and generation.  The dog's motion itself (the BVH, the rig) is never decimated.
-    Rendering and encoding run in their own thread, so they overlap generation.  From a file
-    as fast as it goes every frame is kept (the queue applies back-pressure).  Paced (a camera,
-    --realtime) the preview never delays the dog: while more than ``BEHIND`` frames wait, the
+    would take most of a core from pose and generation.  The dog's motion itself (the BVH, the
+    rig) is never decimated.  Rendering and encoding run in their own thread, so they overlap
+    generation.  From a file as fast as it goes every frame is kept (the queue applies
+    back-pressure).  Paced (a camera, --realtime) the preview never delays the dog: while more
+    than ``BEHIND`` frames wait, the
     dog image is held instead of rendered (at least every ``MAX_HOLD_S`` of source time it is
     rendered anyway; counted: ``preview_dog_held``), so the camera side keeps every frame, and
     a frame it has no room for at all is dropped and counted.  Why: the render thread runs on
@@ -107,7 +108,7 @@ class VideoSink(Sink):
     QUEUE = 32
     #: preview height in pixels (the camera image is scaled to it: capture.run.human_samples)
     HEIGHT = 360
-    #: dog renders per second of source time (10: the dog moves on screen, at ~1/4 of a core)
+    #: dog renders per second of source time (10: the dog moves on screen, at ~1/5 of a core)
     DOG_FPS = 10.0
     #: paced: frames waiting above which the dog image is held, not rendered ...
     BEHIND = 4
