@@ -12,7 +12,7 @@ from typing import Callable, Protocol
 import numpy as np
 
 from t2f.convention import FPS
-from t2f.dogmotion import DogMotion, dog_fk
+from t2f.dogmotion import DogMotion, concat_motions, dog_fk
 from t2f.features import CONTEXT, WINDOW
 from t2f.generator import Generator, WindowRequest
 from t2f.kinematics import global_to_local_rot
@@ -39,11 +39,11 @@ def default_pose(kind: str = "stand") -> DogMotion:
                          z[f"{kind}_contacts"].astype(np.float64))
 
 
-def blend_frames(old: DogMotion, new: DogMotion) -> DogMotion:
-    """Blend 2 overlapping frames: slerp of every joint's rotation and lerp of the root
-    position (weights BLEND_NEW), then positions by FK with the MANN bone lengths, so the
-    result stays a valid skeleton pose."""
-    w = BLEND_NEW
+def blend_frames(old: DogMotion, new: DogMotion, w: np.ndarray = BLEND_NEW) -> DogMotion:
+    """Blend overlapping frames: slerp of every joint's rotation and lerp of the root position
+    (``w``: the new frames' weights, one a frame; default BLEND_NEW for the 2 context frames),
+    then positions by FK with the MANN bone lengths, so the result stays a valid skeleton pose."""
+    w = np.asarray(w, dtype=np.float64)
     root = (1 - w[:, None]) * old.positions[:, DOG.root] + w[:, None] * new.positions[:, DOG.root]
     q = quat_slerp(matrix_to_quat(old.rotations), matrix_to_quat(new.rotations),
                    np.broadcast_to(w[:, None], old.rotations.shape[:2]))
@@ -58,9 +58,11 @@ def blend_frames(old: DogMotion, new: DogMotion) -> DogMotion:
 class Rollout:
     """Holds the motion so far and extends it one window at a time.  A stream that has taken
     the frames it needs (``frames``) lets them go (``forget``), so an hour costs no more memory
-    than a minute."""
+    than a minute.  ``crossfade`` (a receding horizon's, t2f.transfer.stream.ReplanConfig): the
+    first new frames of a window after one that kept only part of itself blend from that
+    window's plan for them to the new one (weights 1/(n+1) .. n/(n+1))."""
 
-    def __init__(self, gen: Generator, start: DogMotion, seed: int = 0):
+    def __init__(self, gen: Generator, start: DogMotion, seed: int = 0, crossfade: int = 0):
         if start.n_frames < CONTEXT:
             raise ValueError(f"start pose needs {CONTEXT} frames")
         self.gen, self.seed = gen, seed
@@ -73,6 +75,10 @@ class Rollout:
         self.k = 0
         self._n = CONTEXT
         self._base = 0                    # frames forgotten (before self.pos[0])
+        if isinstance(crossfade, bool) or int(crossfade) != crossfade or not 0 <= crossfade <= WINDOW - CONTEXT:
+            raise ValueError(f"crossfade must be an integer in 0..{WINDOW - CONTEXT} frames; got {crossfade!r}")
+        self.crossfade = int(crossfade)
+        self._plan: tuple[DogMotion, int] | None = None      # the last window and its keep
 
     @property
     def n_frames(self) -> int:
@@ -112,11 +118,19 @@ class Rollout:
             raise ValueError(f"keep must be in 1..{WINDOW - CONTEXT} frames; got {keep}")
         out = self.gen.window(req, seed=self.seed + self.k)
         self.k += 1
+        prev, self._plan = self._plan, (out, keep)
         ctx = self.context()
         b = blend_frames(ctx, out.slice(0, CONTEXT))
         # replace the last 2 frames by the blend, then append the new ones
         self._replace_tail(b)
         new = out.slice(CONTEXT, CONTEXT + keep)
+        if self.crossfade and prev is not None and prev[1] < WINDOW - CONTEXT:
+            old_plan, pk = prev                  # its frame j + pk is this window's frame j
+            n = min(self.crossfade, keep, WINDOW - CONTEXT - pk)
+            faded = blend_frames(old_plan.slice(CONTEXT + pk, CONTEXT + pk + n), new.slice(0, n),
+                                 np.arange(1, n + 1) / (n + 1))
+            rest = new.slice(n, keep)
+            new = concat_motions([faded, rest])
         self.pos.append(new.positions.copy())
         self.rot.append(new.rotations.copy())
         self.con.append(new.contacts.copy())

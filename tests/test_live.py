@@ -384,6 +384,46 @@ def test_receding_horizon_commits_early_and_keeps_walking():
     assert {f for z, f in gen.floors if z is not None} == {30}
 
 
+def test_replanned_windows_cross_fade_from_the_last_plan():
+    """ReplanConfig.crossfade_frames: a replanned window's first 6 new frames blend from what
+    the previous plan had for them to its own (root: weights 1/7 .. 6/7), the frames after are
+    its own, and whole windows do not blend; the settings are validated."""
+    from t2f.convention import FPS
+    from t2f.generator import Generator
+    from t2f.human import load_human
+    from t2f.rollout import Rollout, default_pose
+    from t2f.transfer.stream import CROSSFADE_FRAMES, ReplanConfig, TransferStream
+    if not (CKPT / "fullbody.pt").is_file():
+        pytest.skip("no committed checkpoints")
+    for bad in (-1, 31, 2.5):
+        with pytest.raises(ValueError, match="crossfade_frames must be an integer in 0..30"):
+            ReplanConfig(12, crossfade_frames=bad)
+
+    class Plans(Generator):            # the real generator, keeping every window it plans
+        def window(self, req, seed=0):
+            out = super().window(req, seed)
+            self.plans.append(out)
+            return out
+
+    gen = Plans(steps=4, runtime="torch")
+    with pytest.raises(ValueError, match="crossfade must be an integer"):
+        Rollout(gen, default_pose("stand"), crossfade=-1)
+    gen.plans = []
+    h = load_human(FIXTURES / "human" / "bandai_walk_excerpt.bvh")
+    st = TransferStream(gen, replan=ReplanConfig(12))
+    chunks = []
+    for i in range(90):
+        chunks += st.push(h.positions[i], i / FPS)
+    assert CROSSFADE_FRAMES == 6 and len(chunks) == len(gen.plans) >= 5
+    n, w = CROSSFADE_FRAMES, np.arange(1, CROSSFADE_FRAMES + 1) / (CROSSFADE_FRAMES + 1)
+    for k in (1, 3):                   # chunk k is plan k's first 12 new frames, faded in
+        prev, new, got = gen.plans[k - 1].positions, gen.plans[k].positions, chunks[k].motion.positions
+        want = (1 - w)[:, None] * prev[2 + 12:2 + 12 + n, DOG.root] + w[:, None] * new[2:2 + n, DOG.root]
+        assert np.allclose(got[:n, DOG.root], want, atol=1e-9)
+        assert np.allclose(got[n:], new[2 + n:2 + 12], atol=1e-9)
+    assert TransferStream(gen).ro.crossfade == 0
+
+
 VIEWER_SCRIPT = """
 import time, mujoco
 from sim.live.sinks import ViewerSink

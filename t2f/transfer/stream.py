@@ -62,6 +62,11 @@ STANDING_FLOOR_M = 0.36
 NEW_FRAMES = WINDOW - CONTEXT
 #: t2f-live's commit (frames at 60 fps): 12 frames = 0.2 s between plans, 5 windows a second
 LIVE_COMMIT_FRAMES = 12
+#: a replanned window's first new frames cross-fade from the previous plan to the new one over
+#: this many frames (t2f.rollout.Rollout).  Over `human` (commit 12): paw acceleration 3.97 ->
+#: 3.08 m/s^2 median (2.4x -> 1.9x ground truth), FID 11.53 -> 11.56; over 12 frames FID rose
+#: to 14.63
+CROSSFADE_FRAMES = 6
 
 
 @dataclass(frozen=True)
@@ -76,9 +81,14 @@ class ReplanConfig:
     new human frames are in, so the dog follows that much behind the person (12 frames: 0.2 s)
     at the cost of 30 / commit_frames windows for every 30 frames.  When the caller pushes
     several frames before generating (``push(..., generate=False)``: a live run that fell
-    behind), a window commits every frame that is in, up to 30, so it catches up."""
+    behind), a window commits every frame that is in, up to 30, so it catches up.
+
+    ``crossfade_frames``: a replanned window's first new frames blend from what the previous
+    plan had for them to the new plan.  Why: each plan is drawn from its own noise, so without
+    it the paws jerk at every switch (5 a second), which the paw acceleration shows."""
     commit_frames: int = NEW_FRAMES
     velocity_s: float = 0.2
+    crossfade_frames: int = CROSSFADE_FRAMES
 
     def __post_init__(self) -> None:
         if isinstance(self.commit_frames, bool) or int(self.commit_frames) != self.commit_frames \
@@ -87,6 +97,9 @@ class ReplanConfig:
                              f"got {self.commit_frames!r}")
         if not (isinstance(self.velocity_s, (int, float)) and 1.0 / FPS <= self.velocity_s <= 2.0):
             raise ValueError(f"velocity_s must be within {1.0 / FPS:.3f}..2 s; got {self.velocity_s!r}")
+        if isinstance(self.crossfade_frames, bool) or int(self.crossfade_frames) != self.crossfade_frames \
+                or not 0 <= self.crossfade_frames <= NEW_FRAMES:
+            raise ValueError(f"crossfade_frames must be an integer in 0..{NEW_FRAMES}; got {self.crossfade_frames!r}")
 
     @property
     def replanning(self) -> bool:
@@ -199,7 +212,8 @@ class TransferStream:
         self.raw_sliding = SlidingMeter()            # the raw model output's, as it goes
         self.whole, self.ranges = parse_mode_spec(mode)
         self.gamma_override, self.look_override = gamma, look
-        self.ro = Rollout(gen, default_pose(start), seed)
+        self.ro = Rollout(gen, default_pose(start), seed,
+                          crossfade=self.replan.crossfade_frames if self.replan.replanning else 0)
         self.h = _Recent()                           # human frames at FPS (None = no person)
         self.modes: list[Mode] = []
         self.auto = AutoMode(fps=FPS)
