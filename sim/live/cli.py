@@ -278,7 +278,7 @@ def _main(argv: list[str] | None, stopper: "_Stopper") -> int:
         samples = human_samples(source, estimator, a.record, a.fov,
                                 preview_h=VideoSink.HEIGHT if (a.video or a.rerun or a.rerun_save) else None)
         meta = LiveMeta(a.source, source_fps, is_camera, paced=a.realtime)
-        pipe = Pipeline(samples, stream, sinks, meta, realtime=a.realtime or is_camera)
+        pipe = Pipeline(samples, stream, sinks, meta)
         pipe.open()
     except Exception as e:  # a sink that cannot start (GL, rig file) is a set-up error
         source.close()

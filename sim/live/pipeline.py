@@ -138,9 +138,9 @@ class Pipeline:
     ends or ``stop()`` is called (Ctrl-C), then closes every sink, however the run ended."""
 
     def __init__(self, samples: Iterator[HumanSample], stream: TransferStream, sinks: list[Sink],
-                 meta: LiveMeta, realtime: bool, status=None):
+                 meta: LiveMeta, status=None):
         self.samples, self.stream, self.sinks, self.meta = samples, stream, sinks, meta
-        self.drop, self.realtime = meta.is_camera, realtime
+        self.drop, self.realtime = meta.is_camera, meta.paced
         self.q_cap: queue.Queue = queue.Queue(maxsize=max(QUEUE_MIN_FRAMES, math.ceil(QUEUE_S * meta.fps)))
         self.stats = Stats()
         self.stop_event = threading.Event()

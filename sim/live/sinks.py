@@ -97,10 +97,9 @@ class VideoSink(Sink):
     rig) is never decimated.  Rendering and encoding run in their own thread, so they overlap
     generation.  From a file as fast as it goes every frame is kept (the queue applies
     back-pressure).  Paced (a camera, --realtime) the preview never delays the dog: while more
-    than ``BEHIND`` frames wait, the
-    dog image is held instead of rendered (at least every ``MAX_HOLD_S`` of source time it is
-    rendered anyway; counted: ``preview_dog_held``), so the camera side keeps every frame, and
-    a frame it has no room for at all is dropped and counted.  Why: the render thread runs on
+    than ``BEHIND`` frames wait, the dog image is held instead of rendered (at least every
+    ``MAX_HOLD_S`` of source time it is rendered anyway; counted: ``preview_dog_held``), so the
+    camera side keeps every frame, and a frame it has no room for at all is dropped and counted.  Why: the render thread runs on
     what pose and generation leave, and on the tennis video with --realtime it had 33 ms of
     wall a frame for 33 ms of input, so the generation thread waited 1.6 s of the 10.4 s for
     room in its queue (up to 0.3 s at a time): the dog's latency."""
