@@ -99,6 +99,39 @@ def test_a_sprint_is_capped_at_the_fastest_dog_gait(gen):
     assert airborne(res.dog)["ok"]
 
 
+def test_a_side_step_becomes_a_dog_walking_where_it_goes(gen):
+    """The performer walks with the body turned 75 deg to the travel (a real walk, each frame's
+    joints turned about the pelvis): the dog faces near its travel instead, crossing its
+    heading no faster than MANN dogs mostly do, keeps to the path and does not slide more
+    than on the walk itself."""
+    from t2f.dogmotion import root_heading
+    from t2f.human import load_human
+    from t2f.metrics import foot_sliding
+    from t2f.skeleton import H
+    from t2f.transfer.reach import MAX_SIDEWAYS_M_S
+    from t2f.transfer.retarget import retarget
+    h = load_human(FIXTURES / "human" / "bandai_walk_excerpt.bvh")
+    walk = retarget(gen, h, seed=0, gamma=1.0)
+    p = h.positions.copy()
+    c, s_ = np.cos(np.radians(75)), np.sin(np.radians(75))
+    rz = np.array([[c, -s_, 0], [s_, c, 0], [0, 0, 1]])
+    pelvis = p[:, H["pelvis"]][:, None]
+    h.positions = pelvis + (p - pelvis) @ rz.T
+    side = retarget(gen, h, seed=0, gamma=1.0)
+    m, w = side.dog, 30
+    xy = m.positions[:, DOG.root, :2]
+    head = root_heading(m.rotations[:, DOG.root])[w:]
+    d = (xy[w:] - xy[:-w]) / (w / 60)                   # over 0.5 s, as MANN's figure
+    moving = np.linalg.norm(d, axis=1) > 0.5
+    lateral = np.abs(d[:, 1] * np.cos(head) - d[:, 0] * np.sin(head))[moving]
+    off = np.abs((np.arctan2(d[:, 1], d[:, 0]) - head + np.pi) % (2 * np.pi) - np.pi)[moving]
+    assert moving.mean() > 0.8
+    assert np.degrees(np.median(off)) < 30                # the performer's body is 75 deg off
+    assert np.median(lateral) <= MAX_SIDEWAYS_M_S + 0.1
+    assert side.metrics["path_error_m"] < 0.1
+    assert foot_sliding(m) <= 1.3 * foot_sliding(walk.dog)
+
+
 def test_the_head_pitch_stays_in_the_range_of_real_dogs(gen):
     """The human nods far up and down (the nose swung +-100 deg about the shoulder axis on a
     walk): the dog's head keeps within MANN's 1st-99th percentile (80 deg down, 69 deg up)."""

@@ -10,7 +10,7 @@ from t2f.dogmotion import DogMotion, load_dog_bvh
 from t2f.evaluation.floating import airborne, floating
 from t2f.ground import FLIGHT_M, G_M_S2, LAND_M, PAW_STANCE_M, SINK_M, centre_of_mass, clearance, flights, ground
 from t2f.skeleton import DOG
-from t2f.transfer.reach import MAX_BACKWARD_M_S, MAX_SPEED_M_S, capped_target
+from t2f.transfer.reach import MAX_BACKWARD_M_S, MAX_SIDEWAYS_M_S, MAX_SPEED_M_S, capped_target, travel_heading
 
 
 @pytest.fixture(scope="module")
@@ -96,6 +96,52 @@ def test_reach_caps_speed_and_backing_up():
     # the cap follows the heading: facing -x, "behind" is +x
     got = capped_target(cur, np.array([0.6, 0.0]), np.pi, t)
     assert got[0] == pytest.approx(MAX_BACKWARD_M_S * t)
+
+
+def test_a_dog_crossing_its_facing_fast_turns_towards_its_travel():
+    from t2f.transfer.reach import BACKING_FROM_RAD
+    cur, t = np.zeros(2), 0.5
+
+    def crossing(tgt, heading):           # the lateral speed of going to tgt, facing heading
+        d = np.asarray(tgt) / t
+        return abs(d[1] * np.cos(heading) - d[0] * np.sin(heading))
+
+    def towards(deg, speed=1.0):
+        a = np.radians(deg)
+        return np.array([np.cos(a), np.sin(a)]) * speed * t
+    # along the heading, slow sideways, or backing up (slowly, or lagging far behind a
+    # performer walking backwards): the heading asked for stays
+    for tgt, h in (([0.6, 0.0], 0.0), ([0.05, 0.15], 0.0), ([-0.15, 0.05], 0.0), ([0.0, -0.6], -np.pi / 2),
+                   (towards(170, 2.0), 0.0), (towards(-150, 2.0), 0.0)):
+        assert travel_heading(cur, np.array(tgt), h, t) == h
+    # a side-step at 1 m/s, ahead of square: turned towards the travel, crossing at the cap
+    for deg in (90, 60, -90, -45):
+        h = travel_heading(cur, towards(deg), 0.0, t)
+        assert np.sign(h) == np.sign(deg) and abs(h) < abs(np.radians(deg))
+        assert crossing(towards(deg), h) == pytest.approx(MAX_SIDEWAYS_M_S)
+    # the least turn that does it: at 1 m/s straight sideways, 90 deg - asin(0.4 / 1)
+    assert travel_heading(cur, towards(90), 0.0, t) == pytest.approx(np.pi / 2 - np.arcsin(MAX_SIDEWAYS_M_S))
+    # and no jump as the travel swings round from ahead to behind
+    sweep = [travel_heading(cur, towards(deg), 0.0, t) for deg in np.arange(0.0, 180.5, 0.5)]
+    assert np.abs(np.diff(sweep)).max() < np.radians(3) and sweep[-1] == 0.0
+    assert BACKING_FROM_RAD > np.pi / 2
+    # the data's figure, derived again: MANN dogs cross the heading they end 0.5 s with faster
+    # than the cap in about 5 % of their time (and back up faster than theirs in under 1 %)
+    from conftest import shared_path
+    from t2f.data.mann import load_dataset
+    from t2f.dogmotion import root_heading
+    from t2f.rotations import sixd_to_matrix
+    shared_path("data", "mann")
+    ds, w, lat, back = load_dataset(progress=False), 30, [], []
+    for c in range(len(ds.clip_names)):
+        sl = ds.clip(ds.clip_names[c])
+        p = ds.positions[sl, 0, :2].astype(float)
+        h = root_heading(sixd_to_matrix(ds.rot6d[sl, 0].astype(float)))[w:]
+        d = (p[w:] - p[:-w]) / (w / 60)
+        lat.append(np.abs(d[:, 1] * np.cos(h) - d[:, 0] * np.sin(h)))
+        back.append(-(d[:, 0] * np.cos(h) + d[:, 1] * np.sin(h)))
+    assert 0.04 < np.mean(np.concatenate(lat) > MAX_SIDEWAYS_M_S) < 0.065
+    assert np.mean(np.concatenate(back) > MAX_BACKWARD_M_S) < 0.01
 
 
 def test_a_slow_low_hop_is_put_down_and_a_gait_s_suspension_is_thrown(real):

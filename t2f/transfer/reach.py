@@ -12,7 +12,12 @@ over 0.5 s (46 clips, 26.7 min; ``/tmp`` script in the closing note of issue 17)
   becomes a brisk trot;
 * backwards (against the dog's heading): a dog backs up slowly, faster than 0.3 m/s in 0.4 %
   of MANN's time.  A human walking backwards at 1 m/s made the dog moonwalk, paws sliding
-  0.89 m/s (human_check walk-back clips).
+  0.89 m/s (human_check walk-back clips);
+* sideways (across the dog's facing): a dog goes where it faces.  MANN's lateral root speed
+  (over 0.5 s, across the heading it ends with) is above 0.4 m/s in 5.2 % of its time, and
+  a dog asked to crab faster slides its paws.  Nothing is lost by turning, so a sideways
+  target is not pulled in: :func:`travel_heading` turns the heading asked for towards the
+  travel until it is crossed at 0.4 m/s.  Backing up is left to the cap above.
 """
 from __future__ import annotations
 
@@ -20,6 +25,7 @@ import numpy as np
 
 MAX_SPEED_M_S = 1.25
 MAX_BACKWARD_M_S = 0.3
+MAX_SIDEWAYS_M_S = 0.4
 
 
 def capped_target(cur_xy: np.ndarray, tgt_xy: np.ndarray, heading_rad: float, seconds: float) -> np.ndarray:
@@ -36,3 +42,28 @@ def capped_target(cur_xy: np.ndarray, tgt_xy: np.ndarray, heading_rad: float, se
     if n > reach:
         d = d * (reach / n)
     return cur + d
+
+
+#: travel this far behind the side is backing up (capped_target slows it), not a side-step:
+#: the turn fades out between square to the heading and this angle
+BACKING_FROM_RAD = np.radians(120.0)
+
+
+def travel_heading(cur_xy: np.ndarray, tgt_xy: np.ndarray, heading_rad: float, seconds: float) -> float:
+    """``heading_rad`` (the heading asked for at ``tgt_xy``) turned towards the travel from
+    ``cur_xy``, just enough that going there in ``seconds`` crosses it at MAX_SIDEWAYS_M_S.
+    Travel that crosses it slower (along it, or slow) leaves it as it is, and so does backing
+    up (travel BACKING_FROM_RAD or more off the heading): a dog that lags a performer walking
+    backwards would otherwise turn about at every sway of the performer's hips.  Between
+    square to the heading and that angle the turn fades out, so the heading never jumps."""
+    d = np.asarray(tgt_xy, float) - np.asarray(cur_xy, float)
+    speed = float(np.linalg.norm(d)) / seconds
+    travel = float(np.arctan2(d[1], d[0]))
+    phi = (travel - heading_rad + np.pi) % (2 * np.pi) - np.pi        # travel, seen from the heading
+    if speed * abs(np.sin(phi)) <= MAX_SIDEWAYS_M_S or abs(phi) >= BACKING_FROM_RAD:
+        return float(heading_rad)
+    most = float(np.arcsin(MAX_SIDEWAYS_M_S / speed))                # the largest angle off travel
+    turn = abs(phi) - most
+    if abs(phi) > np.pi / 2:
+        turn *= (BACKING_FROM_RAD - abs(phi)) / (BACKING_FROM_RAD - np.pi / 2)
+    return float(heading_rad + np.sign(phi) * turn)

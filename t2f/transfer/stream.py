@@ -39,7 +39,7 @@ from t2f.transfer.heights import inpaint_targets
 from t2f.transfer.modes import AutoMode, parse_mode_spec, signals
 from t2f.transfer.post import PostStream, postprocess  # noqa: F401  (postprocess: re-exported)
 from t2f.transfer.presets import Mode, Preset, forced, parse_preset
-from t2f.transfer.reach import capped_target
+from t2f.transfer.reach import capped_target, travel_heading
 
 #: the human features of a window are computed over this much of the latest input (s)
 HISTORY_S = 120.0
@@ -477,7 +477,7 @@ class TransferStream:
         cur_h = float(root_heading(ctx.rotations[-1, DOG.root]))
         tgt = capped_target(cur, tgt, cur_h, (WINDOW - 1) / FPS)
         presets = [self._preset(i) for i in range(s, s + WINDOW)]
-        heading = float(feats.heading[last_o] + self.dheading)
+        heading = travel_heading(cur, tgt, float(feats.heading[last_o] + self.dheading), (WINDOW - 1) / FPS)
         turn = (heading - cur_h + np.pi) % (2 * np.pi) - np.pi
         cap = np.radians(MAX_TURN_PER_WINDOW_DEG)
         if abs(turn) > cap:
