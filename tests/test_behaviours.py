@@ -132,6 +132,29 @@ def test_a_side_step_becomes_a_dog_walking_where_it_goes(gen):
     assert foot_sliding(m) <= 1.3 * foot_sliding(walk.dog)
 
 
+def test_a_fast_walk_backwards_is_backed_up_facing_the_performer(gen):
+    """The tuning set's walk backwards played at twice its pace (0.94 m/s): the dog backs up
+    at its cap, still facing where the performer faces, and does not crab from side to side
+    after a target that lags metres behind it."""
+    from t2f.dogmotion import root_heading
+    from t2f.human import load_human
+    from t2f.transfer.reach import MAX_BACKWARD_M_S, MAX_SIDEWAYS_M_S
+    from t2f.transfer.retarget import retarget
+    h = load_human(shared_path("data", "human", "walk_backward", "dataset-1_walk-back_old_001.bvh"))
+    h.positions = h.positions[::2].copy()
+    res = retarget(gen, h, seed=0, gamma=1.0)
+    m, w = res.dog, 30
+    xy = m.positions[:, DOG.root, :2]
+    head = root_heading(m.rotations[:, DOG.root])[w:]
+    d = (xy[w:] - xy[:-w]) / (w / 60)
+    along = d[:, 0] * np.cos(head) + d[:, 1] * np.sin(head)
+    lateral = np.abs(d[:, 1] * np.cos(head) - d[:, 0] * np.sin(head))
+    assert np.median(along) < -0.5 * MAX_BACKWARD_M_S             # it does back up
+    assert np.percentile(-along, 95) <= MAX_BACKWARD_M_S + 0.15
+    assert np.percentile(lateral, 95) <= MAX_SIDEWAYS_M_S + 0.1               # 0.6 when it crabbed
+    assert res.metrics["heading_error_deg"] < 10
+
+
 def test_the_head_pitch_stays_in_the_range_of_real_dogs(gen):
     """The human nods far up and down (the nose swung +-100 deg about the shoulder axis on a
     walk): the dog's head keeps within MANN's 1st-99th percentile (80 deg down, 69 deg up)."""

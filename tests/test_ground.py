@@ -93,6 +93,11 @@ def test_reach_caps_speed_and_backing_up():
     assert got[0] == pytest.approx(-MAX_BACKWARD_M_S * t) and got[1] == pytest.approx(0.2)
     # sideways and within reach: unchanged
     np.testing.assert_allclose(capped_target(cur, np.array([0.1, 0.4]), heading, t), [0.1, 0.4])
+    # backing up, the target metres behind and off to a side: crossed at the sideways cap only
+    got = capped_target(cur, np.array([-3.0, 0.8]), heading, t)
+    np.testing.assert_allclose(got, [-MAX_BACKWARD_M_S * t, MAX_SIDEWAYS_M_S * t])
+    # going forwards that is a turn, not a cap (travel_heading)
+    np.testing.assert_allclose(capped_target(cur, np.array([0.2, 0.5]), heading, t), [0.2, 0.5])
     # the cap follows the heading: facing -x, "behind" is +x
     got = capped_target(cur, np.array([0.6, 0.0]), np.pi, t)
     assert got[0] == pytest.approx(MAX_BACKWARD_M_S * t)

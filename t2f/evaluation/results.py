@@ -227,10 +227,10 @@ def bench_section(g, live) -> list[str]:
         b = live["budget_ms_per_input_s"]
         rounds = live.get("rounds", {})
 
-        def spread(run: str, key: str) -> str:
+        def spread(run: str, key: str, digits: int = 2) -> str:
             """A paced figure's range over the rounds (the figure itself is their median)."""
             v = rounds.get(run, {}).get(key)
-            return f" ({min(v):.2f}-{max(v):.2f})" if v and len(v) > 1 else ""
+            return f" ({min(v):.{digits}f}-{max(v):.{digits}f})" if v and len(v) > 1 else ""
         n = len(rounds.get("paced", {}).get("realtime_factor", [])) or 1
         med = f" (paced figures: the median of {n} rounds, range in brackets)" if n > 1 else ""
         out += [f"Live pipeline on `{Path(live['video']).name}` ({live['input_fps']:.1f} fps, pose runtime "
@@ -242,8 +242,10 @@ def bench_section(g, live) -> list[str]:
                 f"({live['gen_ms_p50']:.0f} ms/window).", ""]
         pv = live.get("paced_video")
         if pv:
+            # paced, the realtime factor sits within a few thousandths of 1: three decimals, so
+            # that 0.997 does not read as 1.00
             out += [f"Paced with the preview video as well (`--realtime --video`): realtime factor "
-                    f"**{pv['realtime_factor']:.2f}**{spread('paced_video', 'realtime_factor')}, latency p50 "
+                    f"**{pv['realtime_factor']:.3f}**{spread('paced_video', 'realtime_factor', 3)}, latency p50 "
                     f"**{pv['latency_s_p50']:.2f} s**{spread('paced_video', 'latency_s_p50')}, p95 "
                     f"{pv['latency_s_p95']:.2f} s{spread('paced_video', 'latency_s_p95')}, {pv['dropped_frames']} frames "
                     f"dropped; the preview wrote {pv['preview_frames']} frames ({pv['preview_frames_dropped']} dropped) "

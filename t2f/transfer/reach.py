@@ -17,7 +17,8 @@ over 0.5 s (46 clips, 26.7 min; ``/tmp`` script in the closing note of issue 17)
   (over 0.5 s, across the heading it ends with) is above 0.4 m/s in 5.2 % of its time, and
   a dog asked to crab faster slides its paws.  Nothing is lost by turning, so a sideways
   target is not pulled in: :func:`travel_heading` turns the heading asked for towards the
-  travel until it is crossed at 0.4 m/s.  Backing up is left to the cap above.
+  travel until it is crossed at 0.4 m/s.  A dog backing up is not turned (it keeps facing a
+  performer walking backwards); its target is pulled in to cross at 0.4 m/s instead.
 """
 from __future__ import annotations
 
@@ -30,13 +31,23 @@ MAX_SIDEWAYS_M_S = 0.4
 
 def capped_target(cur_xy: np.ndarray, tgt_xy: np.ndarray, heading_rad: float, seconds: float) -> np.ndarray:
     """``tgt_xy`` pulled in so that going there from ``cur_xy`` in ``seconds`` keeps within
-    MAX_SPEED_M_S, and within MAX_BACKWARD_M_S against ``heading_rad`` (the dog's facing)."""
+    MAX_SPEED_M_S, and within MAX_BACKWARD_M_S against ``heading_rad`` (the dog's facing).
+    Backing up, the dog also crosses its facing at no more than MAX_SIDEWAYS_M_S: a dog that
+    lags a fast performer walking backwards has its target metres behind, and each sway of
+    the performer's hips swung that target from side to side across its facing (median
+    0.59 m/s, up to 1.17, on a public Bandai walk-back played at twice its pace, 0.84 m/s),
+    which it crabbed after."""
     cur, d = np.asarray(cur_xy, float), np.asarray(tgt_xy, float) - np.asarray(cur_xy, float)
     fwd = np.array([np.cos(heading_rad), np.sin(heading_rad)])
     along = float(d @ fwd)
     back = MAX_BACKWARD_M_S * seconds
     if along < -back:
         d = d - (along + back) * fwd
+    if along < 0:
+        left = np.array([-fwd[1], fwd[0]])
+        side, most = float(d @ left), MAX_SIDEWAYS_M_S * seconds
+        if abs(side) > most:
+            d = d - (side - np.sign(side) * most) * left
     reach = MAX_SPEED_M_S * seconds
     n = float(np.linalg.norm(d))
     if n > reach:
