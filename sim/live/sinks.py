@@ -160,10 +160,11 @@ class VideoSink(Sink):
         background_thread()
         try:       # the GL context belongs to the thread that creates it
             renderer = DogRenderer(width=self.dog_width, height=self.HEIGHT, msaa=0)
-            # software GL compiles its shaders on the first draw: 0.4-0.9 s of CPU here, which in
-            # the run's first second took it from pose and generation (windows 2-4 of the tennis
-            # video at 170-220 ms against ~100, and the dog 0.4 s behind by 2 s); before the
-            # run it costs nothing (the source is not read until the sinks are open)
+            # software GL compiles its shaders on the first draw (866 ms in one run with both
+            # cores busy, the next frames 30-41 ms), which in the run's first second took the
+            # CPU from pose and generation (windows 2-4 of the tennis video at 166-216 ms against
+            # ~100, and the dog 0.4 s behind by 2 s); before the run it costs nothing (the
+            # source is not read until the sinks are open)
             renderer.render_positions(default_pose("stand").positions[-1])
         except BaseException as e:
             self._error = e
