@@ -60,10 +60,13 @@ def main(argv: list[str] | None = None) -> int:
             res[name] = json.loads(out.read_text())
             if name in rounds:
                 rounds[name].append(res[name])
-    if a.rounds > 1:        # the figures below: each one's median over the rounds
+    # each paced figure over the rounds, and its median: the figures below (dropped frames: the
+    # worst round's)
+    per = {name: {k: [r[k] for r in rs] for k in ROUND_KEYS} for name, rs in rounds.items()}
+    med = {name: {k: float(np.median(v)) for k, v in vals.items()} for name, vals in per.items()}
+    if a.rounds > 1:
         for name, rs in rounds.items():
-            res[name] = {**rs[-1], **{k: float(np.median([r[k] for r in rs])) for k in ROUND_KEYS},
-                         "dropped_frames": max(r["dropped_frames"] for r in rs)}     # the worst round's
+            res[name] = {**rs[-1], **med[name], "dropped_frames": max(per[name]["dropped_frames"])}
     f, p, pv = res["fast"], res["paced"], res["paced_video"]
     fps = f["input_fps"]
     budget = {
@@ -81,11 +84,10 @@ def main(argv: list[str] | None = None) -> int:
         "runs": res,
     }
     if a.rounds > 1:
-        summary["rounds"] = {name: {k: [r[k] for r in rs] for k in ROUND_KEYS} for name, rs in rounds.items()}
-        for name, rs in rounds.items():
+        summary["rounds"] = per
+        for name, vals in per.items():
             print(f"{name}, {a.rounds} rounds: " + "; ".join(
-                f"{k} {np.median([r[k] for r in rs]):.3f} ({min(r[k] for r in rs):.3f}..{max(r[k] for r in rs):.3f})"
-                for k in ROUND_KEYS))
+                f"{k} {med[name][k]:.3f} ({min(v):.3f}..{max(v):.3f})" for k, v in vals.items()))
     print(f"input {fps:.1f} fps; realtime factor {f['realtime_factor']:.2f} (>= 1 keeps up); "
           f"paced latency p50 {p['latency_s_p50']:.2f} s, p95 {p['latency_s_p95']:.2f} s, dropped {p['dropped_frames']}")
     print(f"paced with --video: realtime factor {pv['realtime_factor']:.2f}, latency p50 {pv['latency_s_p50']:.2f} s, "
