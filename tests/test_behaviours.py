@@ -32,6 +32,17 @@ def _paws(res) -> np.ndarray:
     return res.dog.positions[:, list(DOG.paws), 2]
 
 
+def _travel(dog, w: int = 30) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The root's travel over ``w`` frames (0.5 s, as MANN's figures in t2f.transfer.reach) against
+    the heading it ends with: velocity (N, 2) m/s, along and across the heading (N,) m/s."""
+    from t2f.dogmotion import root_heading
+    xy = dog.positions[:, DOG.root, :2]
+    head = root_heading(dog.rotations[:, DOG.root])[w:]
+    d = (xy[w:] - xy[:-w]) / (w / dog.fps)
+    return (d, d[:, 0] * np.cos(head) + d[:, 1] * np.sin(head),
+            np.abs(d[:, 1] * np.cos(head) - d[:, 0] * np.sin(head)))
+
+
 def test_one_hand_up_lifts_that_paw_on_three_planted_ones(gen):
     res = _retarget(gen, shared_path("data", "human", "arm_raise_wave", "dataset-2_raise-up-right-hand_normal_001.bvh"))
     z = _paws(res)
@@ -104,7 +115,6 @@ def test_a_side_step_becomes_a_dog_walking_where_it_goes(gen):
     joints turned about the pelvis): the dog faces near its travel instead, crossing its
     heading no faster than MANN dogs mostly do, keeps to the path and does not slide more
     than on the walk itself."""
-    from t2f.dogmotion import root_heading
     from t2f.human import load_human
     from t2f.metrics import foot_sliding
     from t2f.skeleton import H
@@ -118,13 +128,11 @@ def test_a_side_step_becomes_a_dog_walking_where_it_goes(gen):
     pelvis = p[:, H["pelvis"]][:, None]
     h.positions = pelvis + (p - pelvis) @ rz.T
     side = retarget(gen, h, seed=0, gamma=1.0)
-    m, w = side.dog, 30
-    xy = m.positions[:, DOG.root, :2]
-    head = root_heading(m.rotations[:, DOG.root])[w:]
-    d = (xy[w:] - xy[:-w]) / (w / 60)                   # over 0.5 s, as MANN's figure
+    m = side.dog
+    d, along, lateral = _travel(m)
     moving = np.linalg.norm(d, axis=1) > 0.5
-    lateral = np.abs(d[:, 1] * np.cos(head) - d[:, 0] * np.sin(head))[moving]
-    off = np.abs((np.arctan2(d[:, 1], d[:, 0]) - head + np.pi) % (2 * np.pi) - np.pi)[moving]
+    lateral = lateral[moving]
+    off = np.abs(np.arctan2(lateral, along[moving]))      # travel's angle off the heading
     assert moving.mean() > 0.8
     assert np.degrees(np.median(off)) < 30                # the performer's body is 75 deg off
     assert np.median(lateral) <= MAX_SIDEWAYS_M_S + 0.1
@@ -136,19 +144,13 @@ def test_a_fast_walk_backwards_is_backed_up_facing_the_performer(gen):
     """The tuning set's walk backwards played at twice its pace (0.94 m/s): the dog backs up
     at its cap, still facing where the performer faces, and does not crab from side to side
     after a target that lags metres behind it."""
-    from t2f.dogmotion import root_heading
     from t2f.human import load_human
     from t2f.transfer.reach import MAX_BACKWARD_M_S, MAX_SIDEWAYS_M_S
     from t2f.transfer.retarget import retarget
     h = load_human(shared_path("data", "human", "walk_backward", "dataset-1_walk-back_old_001.bvh"))
     h.positions = h.positions[::2].copy()
     res = retarget(gen, h, seed=0, gamma=1.0)
-    m, w = res.dog, 30
-    xy = m.positions[:, DOG.root, :2]
-    head = root_heading(m.rotations[:, DOG.root])[w:]
-    d = (xy[w:] - xy[:-w]) / (w / 60)
-    along = d[:, 0] * np.cos(head) + d[:, 1] * np.sin(head)
-    lateral = np.abs(d[:, 1] * np.cos(head) - d[:, 0] * np.sin(head))
+    _, along, lateral = _travel(res.dog)
     assert np.median(along) < -0.5 * MAX_BACKWARD_M_S             # it does back up
     assert np.percentile(-along, 95) <= MAX_BACKWARD_M_S + 0.15
     assert np.percentile(lateral, 95) <= MAX_SIDEWAYS_M_S + 0.1               # 0.6 when it crabbed
